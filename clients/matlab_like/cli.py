@@ -1,0 +1,58 @@
+"""``catchsim``: the client's console script.
+
+Subcommands: ``demo``, ``dataset``, ``experiment NAME``; each takes ``--out DIR``, ``--seed N``
+and ``--quick``. Modules behind a subcommand are imported only when it runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from catchsim_client.experiments import EXPERIMENTS
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("catchsim_client.demo", "launch a ball at the arm over the remote API, step by step"),
+    "dataset": ("catchsim_client.dataset", "export throws: hand tracks, release states, flights"),
+}
+
+
+def _add_common(parser: argparse.ArgumentParser, out_default: str) -> None:
+    parser.add_argument("--out", default=out_default, help="output folder (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    parser.add_argument("--quick", action="store_true", help="a small smoke run")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="catchsim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        _add_common(p, f"results/{name}")
+        p.set_defaults(_module=module)
+        _module_arguments(module, p)
+    exp = sub.add_parser("experiment", help="run one study of METHOD.md")
+    exp_sub = exp.add_subparsers(dest="experiment", required=True)
+    for name, module in EXPERIMENTS.items():
+        p = exp_sub.add_parser(name, help=f"the {name} study")
+        _add_common(p, f"results/{name}")
+        p.set_defaults(_module=module)
+        _module_arguments(module, p)
+    return parser
+
+
+def _module_arguments(module: str, parser: argparse.ArgumentParser) -> None:
+    add = getattr(importlib.import_module(module), "add_arguments", None)
+    if add is not None:
+        add(parser)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(importlib.import_module(args._module).run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
