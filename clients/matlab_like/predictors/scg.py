@@ -1,0 +1,182 @@
+"""Scaled conjugate gradient (Moller 1993) as a torch optimiser, vectorised over a batch.
+
+Every parameter tensor has a leading batch axis of size B: row b of every tensor belongs to
+problem b, and the B problems are independent. Each problem keeps its own SCG state (scale
+lambda, success flag, curvature delta, search direction), so one :meth:`BatchedSCG.step`
+performs one MATLAB ``trainscg`` epoch on all B problems at once with a handful of batched
+tensor operations. The iteration follows ``trainscg.m`` line by line; the mapping is in
+``docs/predictors.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+import torch
+from torch import Tensor
+from torch.optim import Optimizer
+
+Closure = Callable[[], Tensor]
+"""Sets ``p.grad`` of every parameter and returns the per-problem losses, shape (B,)."""
+
+
+class BatchedSCG(Optimizer):
+    """MATLAB ``trainscg`` on B independent problems.
+
+    Parameters
+    ----------
+    params : iterable of Tensor
+        Tensors of shape (B, ...); row b of each is problem b's share of the parameters.
+    sigma : float
+        Finite-difference step for the curvature estimate (MATLAB default 5e-5).
+    lambda_ : float
+        Initial scale of the Levenberg-Marquardt-like regulariser (MATLAB default 5e-7).
+    restart_every : Tensor or int, optional
+        Per-problem restart period of the conjugate directions, shape (B,). MATLAB restarts
+        every ``numel(X)`` epochs; the default is each problem's parameter count.
+
+    Notes
+    -----
+    ``step(closure)`` needs a closure that evaluates at the parameters' current values,
+    fills ``p.grad`` and returns the losses (B,); the loss sum's gradient must have problem b's
+    gradient in row b (true when the total loss is a sum of independent losses). Problems
+    listed in :attr:`frozen` (bool, (B,)) keep their parameters and state; a trainer sets it
+    for problems that have stopped.
+    """
+
+    def __init__(
+        self,
+        params: Iterable[Tensor],
+        sigma: float = 5e-5,
+        lambda_: float = 5e-7,
+        restart_every: Tensor | int | None = None,
+    ) -> None:
+        super().__init__(params, {"sigma": sigma, "lambda_": lambda_})
+        if len(self.param_groups) != 1:
+            raise ValueError("BatchedSCG takes a single parameter group")
+        first = self.params[0]
+        self.batch_size = first.shape[0]
+        if any(p.shape[0] != self.batch_size for p in self.params):
+            raise ValueError("every parameter needs the same leading batch size")
+        if restart_every is None:
+            restart_every = sum(p[0].numel() for p in self.params)
+        self.restart_every = torch.as_tensor(restart_every).expand(self.batch_size).clone()
+        self.frozen = torch.zeros(self.batch_size, dtype=torch.bool)
+        self.epoch = 0
+        self.perf: Tensor | None = None
+        self.grad: list[Tensor] = []
+        self.direction: list[Tensor] = []
+
+    @property
+    def params(self) -> list[Tensor]:
+        return self.param_groups[0]["params"]
+
+    def _dot(self, a: list[Tensor], b: list[Tensor]) -> Tensor:
+        """Per-problem inner product, shape (B,)."""
+        return sum((x * y).flatten(1).sum(1) for x, y in zip(a, b, strict=True))
+
+    def _bcast(self, s: Tensor, like: Tensor) -> Tensor:
+        return s.view(-1, *([1] * (like.dim() - 1)))
+
+    def _evaluate(self, closure: Closure) -> tuple[Tensor, list[Tensor]]:
+        with torch.enable_grad():
+            loss = closure()
+        return loss.detach(), [p.grad.detach().clone() for p in self.params]
+
+    def _set(self, base: list[Tensor], direction: list[Tensor], step: Tensor) -> None:
+        for p, w, d in zip(self.params, base, direction, strict=True):
+            p.copy_(w + self._bcast(step, d) * d)
+
+    def _initialise(self, closure: Closure) -> None:
+        self.perf, self.grad = self._evaluate(closure)
+        self.direction = [-g for g in self.grad]
+        self.nrmsqr = self._dot(self.direction, self.direction)
+        dtype = self.perf.dtype
+        self.success = torch.ones(self.batch_size, dtype=torch.bool)
+        self.lambdab = torch.zeros(self.batch_size, dtype=dtype)
+        self.lambdak = torch.full((self.batch_size,), self.defaults["lambda_"], dtype=dtype)
+        self.deltak = torch.zeros(self.batch_size, dtype=dtype)
+
+    def gradient_norm(self) -> Tensor:
+        """Norm of each problem's gradient at its current parameters, shape (B,)."""
+        return self._dot(self.grad, self.grad).sqrt()
+
+    @torch.no_grad()
+    def step(self, closure: Closure) -> Tensor:  # type: ignore[override]
+        """One ``trainscg`` epoch on every problem; returns the losses (B,) after it."""
+        if self.perf is None:
+            self._initialise(closure)
+        sigma = self.defaults["sigma"]
+        live = ~self.frozen
+        w = [p.detach().clone() for p in self.params]
+        d, g, nrmsqr = self.direction, self.grad, self.nrmsqr
+
+        # Second-order information only where the last step succeeded; elsewhere the
+        # previous delta is rescaled below, exactly as trainscg does.
+        need = self.success & live
+        deltak = self.deltak.clone()
+        if bool(need.any()):
+            sigmak = torch.where(need, sigma / nrmsqr.sqrt(), torch.zeros_like(nrmsqr))
+            sigmak = torch.nan_to_num(sigmak, nan=0.0, posinf=0.0)
+            self._set(w, d, sigmak)
+            _, g_sigma = self._evaluate(closure)
+            curvature = self._dot(d, [a - b for a, b in zip(g_sigma, g, strict=True)]) / sigmak
+            deltak = torch.where(need, curvature, deltak)
+
+        lambdak, lambdab = self.lambdak.clone(), self.lambdab.clone()
+        deltak = deltak + (lambdak - lambdab) * nrmsqr
+        indefinite = deltak <= 0
+        lambdab = torch.where(indefinite, 2 * (lambdak - deltak / nrmsqr), lambdab)
+        deltak = torch.where(indefinite, -deltak + lambdak * nrmsqr, deltak)
+        lambdak = torch.where(indefinite, lambdab, lambdak)
+
+        muk = -self._dot(d, g)
+        alphak = torch.where(live, muk / deltak, torch.zeros_like(muk))
+        alphak = torch.nan_to_num(alphak, nan=0.0, posinf=0.0, neginf=0.0)
+        self._set(w, d, alphak)
+        perf_new, g_new = self._evaluate(closure)
+        difk = 2 * deltak * (self.perf - perf_new) / muk**2
+
+        accept = (difk >= 0) & live
+        restart = (self.epoch % self.restart_every) == 0
+        betak = (self._dot(g_new, g_new) - self._dot(g_new, g)) / muk
+        d_new = [
+            torch.where(self._bcast(restart, gn), -gn, -gn + self._bcast(betak, dd) * dd)
+            for gn, dd in zip(g_new, d, strict=True)
+        ]
+        nrmsqr_new = torch.where(accept, self._dot(d_new, d_new), nrmsqr)
+        lambdak = torch.where(accept & (difk >= 0.75), 0.25 * lambdak, lambdak)
+        lambdab = torch.where(accept, torch.zeros_like(lambdab), lambdak)
+        grow = (difk < 0.25) & (nrmsqr_new != 0)
+        lambdak = torch.where(grow, lambdak + deltak * (1 - difk) / nrmsqr_new, lambdak)
+
+        def keep(new: Tensor, old: Tensor) -> Tensor:
+            return torch.where(self._bcast(accept, old), new, old)
+
+        for p, w_old in zip(self.params, w, strict=True):
+            p.copy_(keep(p, w_old))
+        self.grad = [keep(a, b) for a, b in zip(g_new, g, strict=True)]
+        self.direction = [keep(a, b) for a, b in zip(d_new, d, strict=True)]
+        self.nrmsqr = nrmsqr_new
+        self.perf = torch.where(accept, perf_new, self.perf)
+        self.success = torch.where(live, accept, self.success)
+        self.deltak = torch.where(live, deltak, self.deltak)
+        self.lambdak = torch.where(live, lambdak, self.lambdak)
+        self.lambdab = torch.where(live, lambdab, self.lambdab)
+        self.epoch += 1
+        return self.perf
+
+    def select(self, index: Tensor) -> None:
+        """Keep only the problems in ``index`` (1-D long), shrinking the batch.
+
+        The trainer calls it after replacing every parameter's data with ``p.data[index]``,
+        so that finished problems stop costing compute.
+        """
+        if self.perf is not None:
+            self.grad = [g[index] for g in self.grad]
+            self.direction = [d[index] for d in self.direction]
+            for name in ("nrmsqr", "perf", "success", "lambdab", "lambdak", "deltak"):
+                setattr(self, name, getattr(self, name)[index])
+        self.restart_every = self.restart_every[index]
+        self.frozen = self.frozen[index]
+        self.batch_size = int(index.numel())
