@@ -282,7 +282,7 @@ class Throw:
         tau = np.clip(t - self.phase_a_duration, 0.0, self.flight_time)
         fly_pos, fly_vel = ballistic(self.release.position, self.release.velocity, tau)
         in_hand = (t <= self.phase_a_duration)[..., None]
-        landed = (t >= self.duration)[..., None]
+        landed = (t > self.duration)[..., None]
         pos = np.where(in_hand, hand_pos, np.where(landed, self.landing_point, fly_pos))
         vel = np.where(in_hand, hand_vel, np.where(landed, 0.0, fly_vel))
         return pos, vel

@@ -1,0 +1,104 @@
+"""Dataset builder: shapes, reproducibility, save/load, anticipation arrays, the CLI command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+from catchsim_client import dataset
+from catchsim_client.dataset import ThrowDataset, anticipation_arrays, generate
+
+from catchsim_server.thrower import ThrowDistribution, throw_from_seed
+
+
+@pytest.fixture(scope="module")
+def ds() -> ThrowDataset:
+    return generate(40, seed=3, progress=False)
+
+
+def test_shapes_lengths_and_padding(ds):
+    n, T, _ = ds.phase_a.shape
+    assert n == 40 and ds.phase_a.shape[2] == 6 and ds.flight.shape[2] == 3
+    assert T == ds.phase_a_len.max() and ds.flight.shape[1] == ds.flight_len.max()
+    for i in range(n):
+        k, f = ds.phase_a_len[i], ds.flight_len[i]
+        assert not np.isnan(ds.phase_a[i, :k]).any() and np.isnan(ds.phase_a[i, k:]).all()
+        assert not np.isnan(ds.flight[i, :f]).any() and np.isnan(ds.flight[i, f:]).all()
+        assert ds.phase_a_t[i, k - 1] <= ds.release_time[i] < ds.flight_t[i, 0]
+    assert ds.phase_a_len.min() >= 30
+    assert np.all((ds.snr_db >= 35.0) & (ds.snr_db <= 45.0)) and np.ptp(ds.snr_db) > 2
+
+
+def test_arrays_agree_with_the_throws_they_came_from(ds):
+    for i in (0, 17):
+        throw = throw_from_seed(int(ds.seeds[i]), ds.distribution)
+        np.testing.assert_array_equal(ds.release[i], throw.release.as_array())
+        f = ds.flight_len[i]
+        truth, _ = throw.ball_state(ds.flight_t[i, :f])
+        np.testing.assert_array_equal(ds.flight_truth[i, :f], truth)
+        noise = ds.flight[i, :f] - truth
+        assert 0 < np.std(noise) < 0.1
+
+
+def test_anticipation_arrays(ds):
+    X, Y = anticipation_arrays(ds, L=20)
+    assert X.shape == (40, 20, 6) and Y.shape == (40, 6)
+    np.testing.assert_array_equal(X, ds.phase_a[:, :20])
+    np.testing.assert_array_equal(Y, ds.release)
+    assert not np.isnan(X).any()
+    error = X - ds.phase_a_truth[:, :20]
+    assert 0 < np.abs(error[..., :3]).mean() < 0.05
+    with pytest.raises(ValueError, match="fewer than"):
+        anticipation_arrays(ds, L=int(ds.phase_a_len.min()) + 1)
+
+
+def test_same_seed_same_samples_and_prefix_stability(ds):
+    again = generate(20, seed=3, progress=False)
+    np.testing.assert_array_equal(again.seeds, ds.seeds[:20])
+    np.testing.assert_array_equal(again.release, ds.release[:20])
+    np.testing.assert_array_equal(again.snr_db, ds.snr_db[:20])
+    for i in range(20):
+        k, f = again.phase_a_len[i], again.flight_len[i]
+        np.testing.assert_array_equal(again.phase_a[i, :k], ds.phase_a[i, :k])
+        np.testing.assert_array_equal(again.flight[i, :f], ds.flight[i, :f])
+    other = generate(5, seed=4, progress=False)
+    assert not np.array_equal(other.release, ds.release[:5])
+
+
+def test_fixed_snr_and_custom_distribution():
+    dist = ThrowDistribution(outside_fraction=1.0)
+    fixed = generate(5, seed=0, dist=dist, snr_db=40.0, rate_hz=50.0, progress=False)
+    np.testing.assert_array_equal(fixed.snr_db, 40.0)
+    assert not fixed.inside_aim.any()
+    np.testing.assert_allclose(np.diff(fixed.phase_a_t[0, :5]), 0.02)
+
+
+def test_save_load_round_trip_and_checksum(ds, tmp_path):
+    manifest_path = ds.save(tmp_path)
+    manifest = json.loads(manifest_path.read_text())
+    assert manifest["n"] == 40 and manifest["seed"] == 3 and manifest["rate_hz"] == 100.0
+    assert manifest["distribution"]["speed"] == [4.0, 7.0]
+    assert manifest["arrays"]["phase_a"]["shape"] == list(ds.phase_a.shape)
+    back = ThrowDataset.load(tmp_path)
+    for name, value in ds.arrays().items():
+        np.testing.assert_array_equal(getattr(back, name), value)
+    assert back.distribution == ds.distribution
+    (tmp_path / "throws.npz").write_bytes(b"tampered")
+    with pytest.raises(ValueError, match="sha256"):
+        ThrowDataset.load(tmp_path)
+
+
+def test_cli_run_writes_data_and_plots(tmp_path, monkeypatch):
+    monkeypatch.setattr(dataset, "scene_distribution", lambda scene: ThrowDistribution())
+    parser = argparse.ArgumentParser()
+    dataset.add_arguments(parser)
+    args = parser.parse_args(["--throws", "12", "--snr-db", "39", "41"])
+    args.out, args.seed, args.quick = str(tmp_path), 2, False
+    assert dataset.run(args) == 0
+    back = ThrowDataset.load(tmp_path)
+    assert len(back) == 12 and back.seed == 2
+    assert np.all((back.snr_db >= 39) & (back.snr_db <= 41))
+    for name in ("hand_x.png", "hand_y.png", "hand_z.png", "landing.png"):
+        assert (tmp_path / name).stat().st_size > 1000
