@@ -1,0 +1,182 @@
+"""``catchsim-server``: serve a scene over zenoh and HTTP.
+
+    catchsim-server --scene catch_6dof --http 127.0.0.1:8000 --listen tcp/127.0.0.1:7447
+
+Prints one line starting with ``catchsim-server ready`` when both transports serve, and
+exits non-zero with a one-line message on a bad scene or a busy port. The token may also
+come from the environment variable ``CATCHSIM_TOKEN``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import sys
+import threading
+from collections.abc import Sequence
+
+from catchsim_server.scene import SceneError, load_scene
+
+TOKEN_ENV = "CATCHSIM_TOKEN"
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"'{text}' is not HOST:PORT")
+    return host or "127.0.0.1", int(port)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="catchsim-server", description=__doc__.splitlines()[0])
+    p.add_argument(
+        "--scene",
+        default="catch_6dof",
+        help="scene NAME (a file in scenes/) or PATH (default: %(default)s)",
+    )
+    p.add_argument(
+        "--http",
+        type=_host_port,
+        default=("127.0.0.1", 8000),
+        metavar="HOST:PORT",
+        help="HTTP bind address (default: 127.0.0.1:8000)",
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="zenoh listen endpoint, repeatable (default: tcp/127.0.0.1:7447)",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="zenoh endpoint to connect to, repeatable",
+    )
+    p.add_argument("--mode", choices=["peer", "client"], default="peer", help="zenoh mode")
+    p.add_argument(
+        "--multicast-scouting",
+        action="store_true",
+        help="discover zenoh peers by multicast (off: endpoints are explicit)",
+    )
+    p.add_argument("--no-http", action="store_true", help="serve zenoh only")
+    p.add_argument("--no-zenoh", action="store_true", help="serve HTTP only")
+    p.add_argument(
+        "--token",
+        default=os.environ.get(TOKEN_ENV),
+        help=f"shared token every call must present (default: ${TOKEN_ENV})",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of throws and noise")
+    p.add_argument(
+        "--lease-timeout",
+        type=float,
+        default=10.0,
+        help="seconds the control lease outlives its holder's last command",
+    )
+    p.add_argument(
+        "--free-running",
+        action="store_true",
+        help="start in free-running (real-time) mode instead of synchronous",
+    )
+    return p
+
+
+def _bind(host: str, port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind((host, port))
+    sock.listen(128)
+    sock.set_inheritable(True)
+    return sock
+
+
+def _fail(message: str) -> int:
+    print(f"catchsim-server: {message}", file=sys.stderr, flush=True)
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.no_http and args.no_zenoh:
+        return _fail("--no-http and --no-zenoh leave nothing to serve")
+    try:
+        scene = load_scene(args.scene)
+    except SceneError as exc:
+        return _fail(f"bad scene: {exc}")
+
+    sock = None
+    if not args.no_http:
+        try:
+            sock = _bind(*args.http)
+        except OSError as exc:
+            return _fail(f"cannot bind HTTP to {args.http[0]}:{args.http[1]}: {exc.strerror}")
+
+    import catchsim_server.commands  # noqa: F401  (fills the registry)
+    from catchsim_server.service import Service
+
+    try:
+        service = Service(scene, seed=args.seed, token=args.token, lease_timeout=args.lease_timeout)
+    except ValueError as exc:
+        return _fail(f"bad scene: {exc}")
+    service.synchronous = not args.free_running
+    service.start_thread()
+
+    session = None
+    zenoh_desc = "off"
+    if not args.no_zenoh:
+        import zenoh
+
+        from catchsim_server.transports.zenoh import ZenohTransport
+        from catchsim_server.transports.zenoh_config import DEFAULT_LISTEN, zenoh_config
+
+        listen = args.listen or [DEFAULT_LISTEN]
+        try:
+            session = zenoh.open(
+                zenoh_config(args.mode, listen, args.connect, args.multicast_scouting)
+            )
+        except zenoh.ZError as exc:
+            service.close()
+            return _fail(f"cannot open zenoh on {', '.join(listen)}: {exc}")
+        ZenohTransport(service, session)
+        zenoh_desc = ",".join(listen)
+
+    ready = f"catchsim-server ready scene={scene.id} zenoh={zenoh_desc}"
+    try:
+        if sock is None:
+            print(ready + " http=off", flush=True)
+            threading.Event().wait()
+        else:
+            _serve_http(service, sock, ready + f" http=http://{args.http[0]}:{args.http[1]}")
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if session is not None:
+            session.close()
+        service.close()
+    return 0
+
+
+def _serve_http(service, sock: socket.socket, ready: str) -> None:
+    import uvicorn
+
+    from catchsim_server.transports.http import create_app
+
+    config = uvicorn.Config(
+        create_app(service), log_level="warning", access_log=False, lifespan="on"
+    )
+    server = uvicorn.Server(config)
+
+    def announce() -> None:
+        while not server.started and not server.should_exit:
+            threading.Event().wait(0.01)
+        if server.started:
+            print(ready, flush=True)
+
+    threading.Thread(target=announce, daemon=True).start()
+    server.run(sockets=[sock])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

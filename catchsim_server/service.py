@@ -1,0 +1,270 @@
+"""The scene service: owns the world, the catching task and the tracker, on one thread.
+
+Every simulation change happens on the service thread (PyBullet is not thread-safe).
+Transports submit prepared calls (:func:`catchsim_server.registry.prepare`) with
+:meth:`Service.submit`; the thread runs them in arrival order, between physics steps.
+
+Lifecycle: ``stopped`` (initial; ``stop`` also restores the scene) -> ``start`` ->
+``running`` <-> ``paused``. Synchronous mode (the default): the world advances only on
+``step``. Free-running mode: the thread advances one control step per ``control_dt`` of wall
+time while running, and serves calls in between.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+from catchsim_server import __version__
+from catchsim_server.errors import CommandError
+from catchsim_server.registry import PreparedCall
+from catchsim_server.scene import Scene
+from catchsim_server.task import CatchTask
+from catchsim_server.world import World
+
+RunState = Literal["stopped", "running", "paused"]
+
+
+class StateSink(Protocol):
+    """Something that receives the per-step state (a zenoh publisher, a WebSocket hub)."""
+
+    def wants(self) -> bool: ...
+
+    def send(self, state: dict[str, Any]) -> None: ...
+
+
+@dataclass
+class Lease:
+    """The control lease: one client at a time may change the simulation.
+
+    A client takes the lease implicitly with its first control command (or with
+    ``acquire_control``); every control command renews it; it lapses ``timeout`` seconds
+    of wall time after the last one, or on ``release_control``.
+    """
+
+    timeout: float
+    holder: str | None = None
+    expires: float = 0.0
+
+    def check(self, client: str, now: float) -> None:
+        """Grant or renew the lease for ``client``; raise if another client holds it."""
+        if self.holder not in (None, client) and now < self.expires:
+            raise CommandError(
+                "permission_denied",
+                f"client '{self.holder}' holds the control lease for another "
+                f"{self.expires - now:.1f} s",
+            )
+        self.holder = client
+        self.expires = now + self.timeout
+
+    def release(self, client: str) -> None:
+        """Give the lease up, if ``client`` holds it."""
+        if self.holder == client:
+            self.holder = None
+            self.expires = 0.0
+
+
+@dataclass
+class Observation:
+    """What ``step`` returns, accumulated over the steps it ran."""
+
+    tracker: list[dict] = field(default_factory=list)
+    events: list[dict] = field(default_factory=list)
+
+
+class Service:
+    """Owns world, task and tracker; serves prepared calls on its own thread.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene to simulate.
+    seed : int
+        Seed of throws and noise; ``reset`` may replace it.
+    token : str, optional
+        Shared token every call must present.
+    lease_timeout : float, s
+        How long the control lease outlives a holder's last control command.
+    """
+
+    version = __version__
+
+    def __init__(
+        self,
+        scene: Scene,
+        seed: int = 0,
+        token: str | None = None,
+        lease_timeout: float = 10.0,
+    ) -> None:
+        self.scene = scene
+        self.token = token
+        self.lease = Lease(lease_timeout)
+        self.world = World(scene)
+        self.signals: dict[str, float | int | str] = {}
+        self.state: RunState = "stopped"
+        self.synchronous = True
+        self.sinks: list[StateSink] = []
+        self.sample_listeners: list[Callable[[dict[str, Any]], None]] = []
+        self.caller = "anonymous"
+        self._queue: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._closed = False
+        self.restore(seed)
+
+    # lifecycle of the simulated scene -------------------------------------------------
+    def restore(self, seed: int | None = None) -> None:
+        """Rebuild the scene at time 0 (same handles), optionally with a new seed."""
+        if seed is not None:
+            self.seed = seed
+        self.world.rebuild()
+        self.world.reset()
+        self.task = CatchTask(self.world, self.scene, self.seed)
+        self.step_count = 0
+        self.pending = Observation()
+
+    @property
+    def time(self) -> float:
+        """Simulation time, s (exactly ``step * control_dt``)."""
+        return self.step_count * self.scene.physics.control_dt
+
+    def advance(self, n: int) -> Observation:
+        """Run ``n`` control steps; return the tracker samples and events they produced."""
+        substeps = self.scene.physics.substeps
+        dt = self.scene.physics.physics_dt
+        out = Observation()
+        for _ in range(n):
+            base = self.step_count * substeps
+            for k in range(substeps):
+                self.world.step()
+                t = (base + k + 1) * dt
+                self.task.after_physics_step(t, self.step_count + 1)
+            self.step_count += 1
+            samples = self.task.take_tracker_samples()
+            for sample in samples:
+                for listener in self.sample_listeners:
+                    listener(sample)
+            out.tracker.extend(samples)
+            out.events.extend(self.task.take_events())
+            if self.sinks:
+                self._publish()
+        self.pending.tracker.extend(out.tracker)
+        self.pending.events.extend(out.events)
+        return out
+
+    def joints(self) -> dict[str, list]:
+        """Controlled joints' handles, positions (rad) and velocities (rad/s)."""
+        q, qd = self.world.joint_state()
+        return {
+            "handles": self.world.joint_handles,
+            "positions": q.tolist(),
+            "velocities": qd.tolist(),
+        }
+
+    def state_message(self) -> dict[str, Any]:
+        """The per-step state published on the stream (see docs/api.md)."""
+        objects = {}
+        for obj in self.world.objects():
+            if obj.type == "joint" or (obj.name == "floor"):
+                continue
+            if not self.task.readable(obj.handle):
+                continue
+            pos, orn = self.world.pose(obj.handle)
+            objects[str(obj.handle)] = {"position": pos.tolist(), "orientation": orn.tolist()}
+        return {
+            "time": self.time,
+            "step": self.step_count,
+            "state": self.state,
+            "joints": self.joints(),
+            "objects": objects,
+            "signals": dict(self.signals),
+        }
+
+    def _publish(self) -> None:
+        wanting = [s for s in self.sinks if s.wants()]
+        if wanting:
+            message = self.state_message()
+            for sink in wanting:
+                sink.send(message)
+
+    # calls --------------------------------------------------------------------------------
+    def run(self, call: PreparedCall) -> dict[str, Any]:
+        """Run a prepared call here and now (service thread only); return the response dict.
+
+        Raises
+        ------
+        CommandError
+            The command was refused and changed nothing.
+        """
+        self.caller = call.meta.client
+        if call.command.control:
+            self.lease.check(call.meta.client, time.monotonic())
+        return call.command.handler(self, call.request).model_dump(mode="json")
+
+    def run_json(self, call: PreparedCall) -> tuple[CommandError | None, bytes]:
+        """Like :meth:`run`, encoded: ``(None, JSON body)`` or ``(error, error body)``.
+
+        Never raises: a handler bug becomes an ``internal`` error, not a dead thread.
+        """
+        try:
+            return None, json.dumps(self.run(call), separators=(",", ":")).encode()
+        except CommandError as exc:
+            return exc, json.dumps(exc.body()).encode()
+        except Exception as exc:
+            err = CommandError("internal", f"{type(exc).__name__}: {exc}")
+            return err, json.dumps(err.body()).encode()
+
+    def submit(self, fn: Callable[[], Any]) -> Future:
+        """Run ``fn`` on the service thread; its result or exception lands in the future."""
+        future: Future = Future()
+
+        def job() -> None:
+            if future.set_running_or_notify_cancel():
+                try:
+                    future.set_result(fn())
+                except BaseException as exc:
+                    future.set_exception(exc)
+
+        self._queue.put(job)
+        return future
+
+    # the thread ---------------------------------------------------------------------------
+    def start_thread(self) -> None:
+        """Start the service thread (idempotent)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._loop, name="catchsim-service", daemon=True)
+            self._thread.start()
+
+    def close(self) -> None:
+        """Stop the thread and disconnect physics."""
+        self._closed = True
+        self._queue.put(None)
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        self.world.close()
+
+    def _loop(self) -> None:
+        deadline = time.monotonic()
+        while not self._closed:
+            free = self.state == "running" and not self.synchronous
+            timeout = max(0.0, deadline - time.monotonic()) if free else None
+            try:
+                job = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                job = None
+                if self.state == "running" and not self.synchronous:
+                    self.advance(1)
+                    deadline += self.scene.physics.control_dt
+                    # after a stall, run on from now instead of racing to catch up
+                    deadline = max(deadline, time.monotonic() - self.scene.physics.control_dt)
+                continue
+            if job is None:
+                continue
+            job()
+            if not free:
+                deadline = time.monotonic() + self.scene.physics.control_dt
