@@ -168,7 +168,7 @@ class Arm3R:
         """Yoshikawa's manipulability ``sqrt(det(J J^T)) = |det J|``, shape (...,), m^3."""
         return np.abs(self.jacobian_det(q))
 
-    def within_limits(self, q: ArrayLike, tol: float = 1e-12) -> NDArray[np.bool_]:
+    def within_limits(self, q: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
         """Whether joint angles ``q`` (shape (..., 3), rad) lie within the limits, (...,)."""
         q = np.asarray(q, dtype=float)
         lo, hi = np.asarray(self.q_min), np.asarray(self.q_max)
@@ -251,6 +251,13 @@ class Arm3R:
         -------
         reachable : ndarray of bool, shape (...,)
         """
-        q = self.inverse_kinematics(p)
-        ok = self.within_limits(q) & ~np.any(np.isnan(q), axis=-1)
-        return np.any(ok, axis=-1)
+        p = np.asarray(p, dtype=float)
+        lo, hi = self.reach
+        dist = np.linalg.norm(p - self.shoulder, axis=-1)
+        # Most samples of a flight are far from the arm: the distance test rules them out
+        # before the (costlier) inverse kinematics.
+        in_shell = (dist >= lo) & (dist <= hi)
+        reachable = np.zeros(dist.shape, dtype=bool)
+        q = self.inverse_kinematics(p[in_shell])
+        reachable[in_shell] = np.any(self.within_limits(q) & ~np.any(np.isnan(q), axis=-1), axis=-1)
+        return reachable

@@ -1,0 +1,145 @@
+"""Prediction strategies of the catching simulation: what the arm believes the ball will do.
+
+A strategy is any callable ``strategy(k, obs) -> Parabola | None`` called once per 100 Hz
+control tick ``k`` with the observations so far; None means "no prediction yet" (the arm
+keeps its last catch point, or stays if it never had one). Strategies are stateless, so
+one instance serves every trial and a trial's result depends on its data only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from catchsim_client.predictors.classical import fit_parabola
+from catchsim_client.predictors.parabola import G, Parabola
+from numpy.typing import NDArray
+
+FlightFit = Callable[[NDArray[np.float64], NDArray[np.float64]], Parabola]
+"""``fit(t (n,) s, positions (n, 3) m) -> Parabola``: a flight fit from the samples so far."""
+
+ReleasePredictor = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+"""``predict(phase_a (L, 6)) -> release (6,)``: release position (m) and velocity (m/s)
+from the first L phase-A samples ``[x, y, z, vx, vy, vz]``."""
+
+MIN_FIT_SAMPLES = 3
+"""The classical fit has three unknowns per axis for z (a parabola)."""
+
+
+@dataclass(frozen=True)
+class Observations:
+    """What the robot has seen by tick ``k``, on the throw clock (t = 0 at phase-A start).
+
+    Parameters
+    ----------
+    t : float, s
+        Time of the tick.
+    phase_a : ndarray, shape (n_a, 6), m and m/s
+        Noisy ball (in-hand) position and velocity samples of phase A seen so far.
+    phase_a_t : ndarray, shape (n_a,), s
+    flight : ndarray, shape (n_f, 3), m
+        Noisy ball positions of the flight seen so far.
+    flight_t : ndarray, shape (n_f,), s
+    truth : Parabola
+        The true flight. Privileged: only :class:`OraclePredictor` reads it.
+    """
+
+    t: float
+    phase_a: NDArray[np.float64]
+    phase_a_t: NDArray[np.float64]
+    flight: NDArray[np.float64]
+    flight_t: NDArray[np.float64]
+    truth: Parabola
+
+
+class Strategy(Protocol):
+    """Per-tick predictor: ``strategy(k, obs) -> Parabola | None``."""
+
+    def __call__(self, k: int, obs: Observations) -> Parabola | None: ...
+
+
+class OraclePredictor:
+    """The true trajectory from the first tick on: the upper bound of catching success."""
+
+    def __call__(self, k: int, obs: Observations) -> Parabola | None:
+        return obs.truth
+
+
+class ClassicalStrategy:
+    """The classical method: a least-squares fit of the flight samples seen so far.
+
+    Parameters
+    ----------
+    start_after_m : int
+        Flight samples needed before the first prediction (>= 3); the arm does not move
+        before that.
+    fit : callable, optional
+        ``fit(t, positions) -> Parabola``; by default
+        :func:`~catchsim_client.predictors.classical.fit_parabola` (x and y linear, z a
+        free quadratic).
+    """
+
+    def __init__(self, start_after_m: int, fit: FlightFit = fit_parabola) -> None:
+        if start_after_m < MIN_FIT_SAMPLES:
+            raise ValueError(f"start_after_m must be >= {MIN_FIT_SAMPLES}, got {start_after_m}")
+        self.start_after_m = start_after_m
+        self.fit = fit
+
+    def __call__(self, k: int, obs: Observations) -> Parabola | None:
+        if len(obs.flight_t) < self.start_after_m:
+            return None
+        return self.fit(obs.flight_t, obs.flight)
+
+
+class AnticipationStrategy:
+    """The anticipation method: a release-state prediction first, the classical fit later.
+
+    From the ``start_on``-th phase-A sample on, the parabola of the predicted release
+    state; from ``switch_after_k`` flight samples on, the classical fit.
+
+    The release-state prediction carries no release time, and only the path in space
+    matters to catch-point selection (the points already flown past are near the
+    thrower, far outside the arm's reach). Its parabola starts at the first flight sample
+    once the release has been seen, and at the current tick before that (the whole
+    predicted flight is still ahead).
+
+    Parameters
+    ----------
+    release_predictor : callable
+        ``predict(phase_a (L, 6)) -> (6,)`` release position and velocity.
+    switch_after_k : int
+        Flight samples after which the classical fit takes over (>= 3).
+    start_on : int
+        Phase-A samples the release predictor takes, L (20 in the dissertation).
+    fit : callable, optional
+        The classical fit, as in :class:`ClassicalStrategy`.
+    g : float, m/s^2
+        Gravity of the predicted parabola.
+    """
+
+    def __init__(
+        self,
+        release_predictor: ReleasePredictor,
+        switch_after_k: int,
+        start_on: int = 20,
+        fit: FlightFit = fit_parabola,
+        g: float = G,
+    ) -> None:
+        if switch_after_k < MIN_FIT_SAMPLES:
+            raise ValueError(f"switch_after_k must be >= {MIN_FIT_SAMPLES}, got {switch_after_k}")
+        self.release_predictor = release_predictor
+        self.switch_after_k = switch_after_k
+        self.start_on = start_on
+        self.fit = fit
+        self.g = g
+
+    def __call__(self, k: int, obs: Observations) -> Parabola | None:
+        if len(obs.flight_t) >= self.switch_after_k:
+            return self.fit(obs.flight_t, obs.flight)
+        if len(obs.phase_a_t) < self.start_on:
+            return None
+        release = np.asarray(self.release_predictor(obs.phase_a[: self.start_on]), dtype=float)
+        t0 = float(obs.flight_t[0]) if len(obs.flight_t) else obs.t
+        return Parabola.from_release(release[:3], release[3:], t0, self.g)
