@@ -113,7 +113,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as exc:
             return _fail(f"cannot bind HTTP to {args.http[0]}:{args.http[1]}: {exc.strerror}")
 
-    import catchsim_server.commands  # noqa: F401  (fills the registry)
     from catchsim_server.service import Service
 
     try:

@@ -60,6 +60,18 @@ class Command:
 
 REGISTRY: dict[str, Command] = {}
 
+BUILTIN_COMMAND_MODULES = ("catchsim_server.commands", "catchsim_server.commands_perception")
+"""Modules whose import registers the server's commands."""
+
+
+def load_builtin_commands() -> dict[str, Command]:
+    """Import the built-in command modules (once) and return the registry."""
+    import importlib
+
+    for module in BUILTIN_COMMAND_MODULES:
+        importlib.import_module(module)
+    return REGISTRY
+
 
 def command(
     name: str, request: type[Request], response: type[BaseModel], *, control: bool = False

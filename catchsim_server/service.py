@@ -23,9 +23,10 @@ from typing import Any, Literal, Protocol
 
 from catchsim_server import __version__
 from catchsim_server.errors import CommandError
-from catchsim_server.registry import PreparedCall
+from catchsim_server.registry import PreparedCall, load_builtin_commands
 from catchsim_server.scene import Scene
 from catchsim_server.task import CatchTask
+from catchsim_server.tracker import Tracker
 from catchsim_server.world import World
 
 RunState = Literal["stopped", "running", "paused"]
@@ -102,6 +103,7 @@ class Service:
         token: str | None = None,
         lease_timeout: float = 10.0,
     ) -> None:
+        load_builtin_commands()
         self.scene = scene
         self.token = token
         self.lease = Lease(lease_timeout)
@@ -125,6 +127,7 @@ class Service:
         self.world.rebuild()
         self.world.reset()
         self.task = CatchTask(self.world, self.scene, self.seed)
+        self.tracker = Tracker(self.world, self.scene, self.seed)
         self.step_count = 0
         self.pending = Observation()
 
@@ -144,8 +147,9 @@ class Service:
                 self.world.step()
                 t = (base + k + 1) * dt
                 self.task.after_physics_step(t, self.step_count + 1)
+                self.tracker.after_physics_step(t, self.step_count + 1)
             self.step_count += 1
-            samples = self.task.take_tracker_samples()
+            samples = self.tracker.take_samples()
             for sample in samples:
                 for listener in self.sample_listeners:
                     listener(sample)

@@ -50,7 +50,6 @@ class CatchTask:
         self.t0 = 0.0
         self.phase: Phase = "idle"
         self._events: list[Event] = []
-        self._samples: list[dict] = []
         self._last_ball = np.zeros(3)
         self._idle_throw = self.next_seeded_throw(peek=True)
         self._hold_in_hand(self._idle_throw.wind_up_position, np.zeros(3))
@@ -128,11 +127,6 @@ class CatchTask:
         """Events since the last call, as dicts."""
         events, self._events = self._events, []
         return [e.to_dict() for e in events]
-
-    def take_tracker_samples(self) -> list[dict]:
-        """Tracker samples since the last call, as dicts."""
-        samples, self._samples = self._samples, []
-        return samples
 
     # privileges -----------------------------------------------------------------------------
     def readable(self, handle: int) -> bool:

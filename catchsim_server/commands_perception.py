@@ -1,0 +1,1 @@
+"""Perception and thrower commands: throw, tracker samples, camera images, ground truth."""

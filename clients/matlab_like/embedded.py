@@ -1,0 +1,125 @@
+"""An embedded scene server: ``catchsim-server`` as a subprocess on free loopback ports.
+
+Client commands given no server address start one of these and stop it afterwards, so
+they need nothing running. Tests use it to talk to the real server over real sockets.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+from collections.abc import Sequence
+
+READY = "catchsim-server ready"
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class EmbeddedServer:
+    """``catchsim-server`` in a subprocess, bound to 127.0.0.1 on free ports.
+
+    Parameters
+    ----------
+    scene : str
+        Scene NAME or PATH.
+    seed : int
+    token : str, optional
+    extra_args : sequence of str
+        More ``catchsim-server`` flags.
+    startup_timeout : float, s
+
+    Attributes
+    ----------
+    http_url : str
+        ``http://127.0.0.1:<port>``.
+    zenoh_endpoint : str
+        ``tcp/127.0.0.1:<port>``.
+    """
+
+    def __init__(
+        self,
+        scene: str = "catch_6dof",
+        seed: int = 0,
+        token: str | None = None,
+        extra_args: Sequence[str] = (),
+        startup_timeout: float = 60.0,
+    ) -> None:
+        self.scene = scene
+        self.seed = seed
+        self.token = token
+        self.extra_args = list(extra_args)
+        self.startup_timeout = startup_timeout
+        self.process: subprocess.Popen[str] | None = None
+        self.output: list[str] = []
+
+    def start(self) -> EmbeddedServer:
+        """Start the server and wait for its ready line."""
+        http_port, zenoh_port = free_port(), free_port()
+        self.http_url = f"http://127.0.0.1:{http_port}"
+        self.zenoh_endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+        cmd = [
+            sys.executable,
+            "-m",
+            "catchsim_server.cli",
+            "--scene",
+            self.scene,
+            "--http",
+            f"127.0.0.1:{http_port}",
+            "--listen",
+            self.zenoh_endpoint,
+            "--seed",
+            str(self.seed),
+            *self.extra_args,
+        ]
+        env = dict(os.environ)
+        env.pop("CATCHSIM_TOKEN", None)
+        if self.token is not None:
+            cmd += ["--token", self.token]
+        self.process = subprocess.Popen(
+            cmd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
+        ready = threading.Event()
+
+        def read() -> None:
+            for line in self.process.stdout:
+                self.output.append(line.rstrip())
+                if line.startswith(READY):
+                    ready.set()
+
+        threading.Thread(target=read, daemon=True).start()
+        while not ready.wait(0.05):
+            if self.process.poll() is not None or self.startup_timeout <= 0:
+                self.stop()
+                raise RuntimeError(
+                    "catchsim-server did not start:\n" + "\n".join(self.output[-20:])
+                )
+            self.startup_timeout -= 0.05
+        return self
+
+    def stop(self) -> None:
+        """Terminate the server (kill it if it does not exit within 5 s)."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+    def __enter__(self) -> EmbeddedServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

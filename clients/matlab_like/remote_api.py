@@ -1,0 +1,434 @@
+"""V-REP's legacy remote API, in Python, over the catchsim server.
+
+Dissertation-era MATLAB scripts port line by line::
+
+    client_id = simxStart("127.0.0.1", 7447, True, True, 5000, 5)
+    rc, ball = simxGetObjectHandle(client_id, "ball", simx_opmode_blocking)
+    simxSynchronous(client_id, True)
+    simxStartSimulation(client_id, simx_opmode_blocking)
+    rc, p = simxGetObjectPosition(client_id, ball, -1, simx_opmode_streaming)
+    while ...:
+        simxSetJointTargetPosition(client_id, joint, q, simx_opmode_oneshot)
+        simxSynchronousTrigger(client_id)
+        rc, p = simxGetObjectPosition(client_id, ball, -1, simx_opmode_buffer)
+    simxFinish(client_id)
+
+Functions return what V-REP's Python binding returns: a ``simx_return_*`` code, followed by
+the values. Operation modes:
+
+=========================  ===============================================================
+``simx_opmode_blocking``   a query: send, wait for the reply
+``simx_opmode_oneshot``    send; run in order with the other calls (answered like blocking)
+``simx_opmode_streaming``  subscribe to the server's state stream, return the latest value
+                           (``simx_return_novalue_flag`` until the first state arrives)
+``simx_opmode_buffer``     the latest streamed value, no round trip
+``simx_opmode_discontinue`` stop streaming that value
+=========================  ===============================================================
+
+Streamed values come from the per-step state (joint positions, object poses, signals), so
+``buffer`` reads are as fresh as the last step the server ran.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from catchsim_client.client import Client
+from catchsim_client.wire import RemoteError
+
+simx_opmode_oneshot = 0x000000
+simx_opmode_blocking = 0x010000
+simx_opmode_oneshot_wait = simx_opmode_blocking
+simx_opmode_streaming = 0x020000
+simx_opmode_discontinue = 0x040000
+simx_opmode_buffer = 0x060000
+simx_opmode_remove = 0x070000
+
+simx_return_ok = 0x000000
+simx_return_novalue_flag = 0x000001
+simx_return_timeout_flag = 0x000002
+simx_return_illegal_opmode_flag = 0x000004
+simx_return_remote_error_flag = 0x000008
+simx_return_split_progress_flag = 0x000010
+simx_return_local_error_flag = 0x000020
+simx_return_initialize_error_flag = 0x000040
+
+sim_handle_parent = -11
+sim_handle_all = -2
+_WORLD = -1
+
+
+@dataclass
+class _Connection:
+    client: Client
+    latest: dict[str, Any] | None = None
+    unsubscribe: Any = None
+    streamed: set[tuple[str, Any]] = field(default_factory=set)
+    last_step: dict[str, Any] | None = None
+    fresh: threading.Condition = field(default_factory=threading.Condition)
+
+
+_connections: dict[int, _Connection] = {}
+_ids = itertools.count()
+
+
+def _code(exc: RemoteError) -> int:
+    return simx_return_timeout_flag if exc.code == "unavailable" else simx_return_remote_error_flag
+
+
+def simxStart(
+    connectionAddress: str = "127.0.0.1",
+    connectionPort: int = 7447,
+    waitUntilConnected: bool = True,
+    doNotReconnectOnceDisconnected: bool = True,
+    timeOutInMs: int = 5000,
+    commThreadCycleInMs: int = 5,
+    *,
+    transport: str = "zenoh",
+    token: str | None = None,
+) -> int:
+    """Connect; return a client id, or -1 if no server answered.
+
+    ``connectionAddress`` and ``connectionPort`` name the server's zenoh listen endpoint
+    (``tcp/<address>:<port>``) or, with ``transport="http"``, its HTTP address. A full
+    zenoh endpoint (``tcp/...``) or URL (``http://...``) may be given as the address.
+    """
+    timeout = max(timeOutInMs, 1) / 1000.0
+    try:
+        if transport == "http" or connectionAddress.startswith("http"):
+            url = (
+                connectionAddress
+                if connectionAddress.startswith("http")
+                else (f"http://{connectionAddress}:{connectionPort}")
+            )
+            client = Client.http(url, token=token, timeout=timeout)
+        else:
+            endpoint = (
+                connectionAddress
+                if "/" in connectionAddress
+                else (f"tcp/{connectionAddress}:{connectionPort}")
+            )
+            client = Client.zenoh([endpoint], token=token, timeout=timeout)
+    except RemoteError:
+        return -1
+    client_id = next(_ids)
+    _connections[client_id] = _Connection(client)
+    return client_id
+
+
+def simxFinish(clientID: int) -> None:
+    """Close one connection, or all with ``clientID = -1``."""
+    ids = list(_connections) if clientID == -1 else [clientID]
+    for cid in ids:
+        conn = _connections.pop(cid, None)
+        if conn is not None:
+            if conn.unsubscribe is not None:
+                conn.unsubscribe()
+            conn.client.close()
+
+
+def simxGetConnectionId(clientID: int) -> int:
+    """``clientID`` while connected, else -1."""
+    return clientID if clientID in _connections else -1
+
+
+def _conn(clientID: int) -> _Connection | None:
+    return _connections.get(clientID)
+
+
+def _blocking(clientID: int, command: str, **request: Any) -> tuple[int, dict[str, Any] | None]:
+    conn = _conn(clientID)
+    if conn is None:
+        return simx_return_initialize_error_flag, None
+    try:
+        return simx_return_ok, conn.client.call(command, **request)
+    except RemoteError as exc:
+        return _code(exc), None
+
+
+def _streamed(conn: _Connection, key: tuple[str, Any], opmode: int, extract) -> tuple[int, Any]:
+    """Serve a read in streaming, buffer or discontinue mode from the state stream."""
+    if opmode == simx_opmode_discontinue:
+        conn.streamed.discard(key)
+        return simx_return_novalue_flag, None
+    if opmode == simx_opmode_streaming:
+        conn.streamed.add(key)
+        if conn.unsubscribe is None:
+
+            def keep(state: dict[str, Any]) -> None:
+                with conn.fresh:
+                    conn.latest = state
+                    conn.fresh.notify_all()
+
+            conn.unsubscribe = conn.client.subscribe_state(keep)
+    elif key not in conn.streamed:
+        return simx_return_novalue_flag, None
+    with conn.fresh:
+        state = conn.latest
+    if state is None:
+        return simx_return_novalue_flag, None
+    value = extract(state)
+    return (simx_return_novalue_flag, None) if value is None else (simx_return_ok, value)
+
+
+def _read(
+    clientID: int,
+    opmode: int,
+    key: tuple[str, Any],
+    command: str,
+    request: dict,
+    from_reply,
+    from_state,
+) -> tuple[int, Any]:
+    conn = _conn(clientID)
+    if conn is None:
+        return simx_return_initialize_error_flag, None
+    if opmode in (simx_opmode_streaming, simx_opmode_buffer, simx_opmode_discontinue):
+        return _streamed(conn, key, opmode, from_state)
+    if opmode not in (simx_opmode_blocking, simx_opmode_oneshot):
+        return simx_return_illegal_opmode_flag, None
+    rc, reply = _blocking(clientID, command, **request)
+    return rc, None if reply is None else from_reply(reply)
+
+
+# objects --------------------------------------------------------------------------------------
+def simxGetObjectHandle(clientID: int, objectName: str, operationMode: int) -> tuple[int, int]:
+    """Object name -> handle (``simx_return_remote_error_flag`` and 0 if unknown)."""
+    rc, reply = _blocking(clientID, "get_object_handle", name=objectName)
+    return rc, 0 if reply is None else reply["handle"]
+
+
+def _relative(position: np.ndarray, ref_pose: dict[str, Any]) -> list[float]:
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_quat(ref_pose["orientation"])
+    return rot.inv().apply(position - np.asarray(ref_pose["position"])).tolist()
+
+
+def simxGetObjectPosition(
+    clientID: int, objectHandle: int, relativeToObjectHandle: int, operationMode: int
+) -> tuple[int, list[float] | None]:
+    """Position (m) of an object in the world (``-1``) or relative to another object."""
+
+    def from_state(state: dict[str, Any]) -> list[float] | None:
+        obj = state["objects"].get(str(objectHandle))
+        if obj is None:
+            return None
+        if relativeToObjectHandle == _WORLD:
+            return obj["position"]
+        ref = state["objects"].get(str(relativeToObjectHandle))
+        return None if ref is None else _relative(np.asarray(obj["position"]), ref)
+
+    if relativeToObjectHandle == _WORLD or operationMode in (
+        simx_opmode_streaming,
+        simx_opmode_buffer,
+    ):
+        rc, value = _read(
+            clientID,
+            operationMode,
+            ("pose", objectHandle),
+            "get_object_pose",
+            {"handle": objectHandle},
+            lambda r: r["position"],
+            from_state,
+        )
+        return rc, value
+    rc, pose = _blocking(clientID, "get_object_pose", handle=objectHandle)
+    rc2, ref = _blocking(clientID, "get_object_pose", handle=relativeToObjectHandle)
+    if pose is None or ref is None:
+        return rc | rc2, None
+    return simx_return_ok, _relative(np.asarray(pose["position"]), ref)
+
+
+def simxSetObjectPosition(
+    clientID: int,
+    objectHandle: int,
+    relativeToObjectHandle: int,
+    position: list[float],
+    operationMode: int,
+) -> int:
+    """Place a free body (world frame only: ``relativeToObjectHandle = -1``)."""
+    if relativeToObjectHandle != _WORLD:
+        return simx_return_local_error_flag
+    rc, _ = _blocking(
+        clientID, "set_object_pose", handle=objectHandle, position=[float(v) for v in position]
+    )
+    return rc
+
+
+def simxGetObjectVelocity(
+    clientID: int, objectHandle: int, operationMode: int
+) -> tuple[int, list[float] | None, list[float] | None]:
+    """Linear (m/s) and angular (rad/s) velocity, world frame."""
+    rc, reply = _blocking(clientID, "get_object_velocity", handle=objectHandle)
+    if reply is None:
+        return rc, None, None
+    return rc, reply["linear"], reply["angular"]
+
+
+# joints ---------------------------------------------------------------------------------------
+def _joint_from_state(handle: int):
+    def extract(state: dict[str, Any]) -> float | None:
+        joints = state["joints"]
+        if handle not in joints["handles"]:
+            return None
+        return joints["positions"][joints["handles"].index(handle)]
+
+    return extract
+
+
+def simxGetJointPosition(
+    clientID: int, jointHandle: int, operationMode: int
+) -> tuple[int, float | None]:
+    """Joint position, rad."""
+    return _read(
+        clientID,
+        operationMode,
+        ("joint", jointHandle),
+        "get_joint_state",
+        {"handles": [jointHandle]},
+        lambda r: r["positions"][0],
+        _joint_from_state(jointHandle),
+    )
+
+
+def simxSetJointTargetPosition(
+    clientID: int, jointHandle: int, targetPosition: float, operationMode: int
+) -> int:
+    """Position target, rad (clipped to the joint's limits by the server)."""
+    rc, _ = _blocking(
+        clientID, "set_joint_targets", handles=[jointHandle], positions=[float(targetPosition)]
+    )
+    return rc
+
+
+def simxSetJointTargetVelocity(
+    clientID: int, jointHandle: int, targetVelocity: float, operationMode: int
+) -> int:
+    """Velocity target, rad/s (clipped to the joint's limit by the server)."""
+    rc, _ = _blocking(
+        clientID, "set_joint_targets", handles=[jointHandle], velocities=[float(targetVelocity)]
+    )
+    return rc
+
+
+# simulation -----------------------------------------------------------------------------------
+def simxSynchronous(clientID: int, enable: bool) -> int:
+    """Synchronous mode on (advance only on trigger) or off (free-running)."""
+    rc, _ = _blocking(clientID, "set_synchronous", enabled=bool(enable))
+    return rc
+
+
+STREAM_WAIT = 1.0
+"""Longest wait (s) after a trigger for the streamed state of that step."""
+
+
+def simxSynchronousTrigger(clientID: int) -> int:
+    """Advance one control step; its observation is kept for :func:`simxGetLastObservation`.
+
+    While values are streamed, returns once the state of the new step has arrived, so the
+    next ``buffer`` read sees that step (V-REP scripts used a ping for the same end).
+    """
+    rc, reply = _blocking(clientID, "step", n=1)
+    conn = _conn(clientID)
+    if reply is not None and conn is not None:
+        conn.last_step = reply
+        if conn.unsubscribe is not None:
+            with conn.fresh:
+                conn.fresh.wait_for(
+                    lambda: conn.latest is not None and conn.latest["step"] >= reply["step"],
+                    timeout=STREAM_WAIT,
+                )
+    return rc
+
+
+def simxGetLastObservation(clientID: int) -> dict[str, Any] | None:
+    """The full observation of the last trigger (tracker samples, events); catchsim only."""
+    conn = _conn(clientID)
+    return None if conn is None else conn.last_step
+
+
+def simxStartSimulation(clientID: int, operationMode: int) -> int:
+    rc, _ = _blocking(clientID, "start")
+    return rc
+
+
+def simxStopSimulation(clientID: int, operationMode: int) -> int:
+    rc, _ = _blocking(clientID, "stop")
+    return rc
+
+
+def simxPauseSimulation(clientID: int, operationMode: int) -> int:
+    rc, _ = _blocking(clientID, "pause")
+    return rc
+
+
+def simxGetLastCmdTime(clientID: int) -> int:
+    """Simulation time of the last step, ms."""
+    conn = _conn(clientID)
+    if conn is None or conn.last_step is None:
+        return 0
+    return round(conn.last_step["time"] * 1000)
+
+
+def simxGetPingTime(clientID: int) -> tuple[int, float]:
+    """Round-trip time of a small query, ms."""
+    t0 = time.perf_counter()
+    rc, _ = _blocking(clientID, "get_lease")
+    return rc, (time.perf_counter() - t0) * 1000.0
+
+
+# signals --------------------------------------------------------------------------------------
+def _signal_from_state(name: str):
+    return lambda state: state["signals"].get(name)
+
+
+def simxGetFloatSignal(clientID: int, signalName: str, operationMode: int) -> tuple[int, float]:
+    rc, value = _read(
+        clientID,
+        operationMode,
+        ("signal", signalName),
+        "get_signal",
+        {"name": signalName},
+        lambda r: r["value"],
+        _signal_from_state(signalName),
+    )
+    return rc, 0.0 if value is None else float(value)
+
+
+def simxSetFloatSignal(
+    clientID: int, signalName: str, signalValue: float, operationMode: int
+) -> int:
+    rc, _ = _blocking(clientID, "set_signal", name=signalName, value=float(signalValue))
+    return rc
+
+
+def simxClearFloatSignal(clientID: int, signalName: str, operationMode: int) -> int:
+    rc, _ = _blocking(clientID, "clear_signal", name=signalName)
+    return rc
+
+
+def simxGetIntegerSignal(clientID: int, signalName: str, operationMode: int) -> tuple[int, int]:
+    rc, value = _read(
+        clientID,
+        operationMode,
+        ("signal", signalName),
+        "get_signal",
+        {"name": signalName},
+        lambda r: r["value"],
+        _signal_from_state(signalName),
+    )
+    return rc, 0 if value is None else int(value)
+
+
+def simxSetIntegerSignal(
+    clientID: int, signalName: str, signalValue: int, operationMode: int
+) -> int:
+    rc, _ = _blocking(clientID, "set_signal", name=signalName, value=int(signalValue))
+    return rc

@@ -1,0 +1,199 @@
+"""The wire: one call = a command name and a JSON object, over zenoh or HTTP.
+
+Both wires raise :class:`RemoteError` with the server's typed error (``code``, ``message``,
+``field``) and offer a state subscription (zenoh subscriber / WebSocket) that calls back with
+each per-step state dict.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import uuid
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+StateCallback = Callable[[dict[str, Any]], None]
+
+
+class RemoteError(Exception):
+    """A command the server refused (or could not be reached for: code ``unavailable``)."""
+
+    def __init__(self, code: str, message: str, field: str | None = None) -> None:
+        super().__init__(f"{code}: {message}" + (f" (field {field})" if field else ""))
+        self.code = code
+        self.message = message
+        self.field = field
+
+    @classmethod
+    def from_body(cls, body: bytes | str) -> RemoteError:
+        try:
+            err = json.loads(body)["error"]
+            return cls(err["code"], err["message"], err.get("field"))
+        except (ValueError, KeyError, TypeError):
+            return cls("internal", f"unreadable error reply: {body[:200]!r}")
+
+
+class Wire(Protocol):
+    """What :class:`~catchsim_client.client.Client` needs from a transport."""
+
+    scene: str
+
+    def call(self, command: str, request: dict[str, Any]) -> dict[str, Any]: ...
+
+    def subscribe(self, topic: str, callback: StateCallback) -> Callable[[], None]: ...
+
+    def close(self) -> None: ...
+
+
+def _dumps(obj: dict[str, Any]) -> bytes:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+class ZenohWire:
+    """Calls over a zenoh session (queries to ``catchsim/<scene>/cmd/<command>``).
+
+    Parameters
+    ----------
+    connect : sequence of str
+        Endpoints of the server, e.g. ``["tcp/127.0.0.1:7447"]``.
+    scene : str, optional
+        Scene id; found by querying ``catchsim/*/cmd/info`` when omitted.
+    token, client_id : str, optional
+        Sent in each query's attachment.
+    mode : {"peer", "client"}
+    timeout : float, s
+    """
+
+    def __init__(
+        self,
+        connect: Sequence[str],
+        scene: str | None = None,
+        token: str | None = None,
+        client_id: str | None = None,
+        mode: str = "peer",
+        listen: Sequence[str] = (),
+        timeout: float = 10.0,
+    ) -> None:
+        import zenoh
+
+        from catchsim_server.transports.zenoh_config import zenoh_config
+
+        self._zenoh = zenoh
+        self.session = zenoh.open(zenoh_config(mode, listen, connect))
+        self.timeout = timeout
+        self.client_id = client_id or f"zenoh-{uuid.uuid4().hex[:8]}"
+        self._attachment = _dumps({"token": token, "client": self.client_id})
+        self.scene = scene or self._discover()
+        self._prefix = f"catchsim/{self.scene}"
+        self._queriers: dict[str, Any] = {}
+
+    def _discover(self) -> str:
+        deadline_tries = max(1, int(self.timeout / 0.25))
+        for _ in range(deadline_tries):
+            for reply in self.session.get(
+                "catchsim/*/cmd/info", payload=b"{}", attachment=self._attachment, timeout=0.5
+            ):
+                if reply.ok is not None:
+                    return json.loads(reply.ok.payload.to_bytes())["scene"]
+                raise RemoteError.from_body(reply.err.payload.to_bytes())
+            threading.Event().wait(0.25)
+        raise RemoteError("unavailable", "no catchsim server answered on zenoh")
+
+    def call(self, command: str, request: dict[str, Any]) -> dict[str, Any]:
+        querier = self._queriers.get(command)
+        if querier is None:
+            querier = self.session.declare_querier(
+                f"{self._prefix}/cmd/{command}", timeout=self.timeout
+            )
+            self._queriers[command] = querier
+        for reply in querier.get(payload=_dumps(request), attachment=self._attachment):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+            raise RemoteError.from_body(reply.err.payload.to_bytes())
+        raise RemoteError("unavailable", f"no reply to '{command}' within {self.timeout} s")
+
+    def subscribe(self, topic: str, callback: StateCallback) -> Callable[[], None]:
+        sub = self.session.declare_subscriber(
+            f"{self._prefix}/{topic}", lambda s: callback(json.loads(s.payload.to_bytes()))
+        )
+        return sub.undeclare
+
+    def close(self) -> None:
+        for q in self._queriers.values():
+            q.undeclare()
+        self._queriers.clear()
+        self.session.close()
+
+
+class HttpWire:
+    """Calls over HTTP (``POST /v1/<command>``), one keep-alive connection.
+
+    Parameters
+    ----------
+    url : str
+        Server base URL, e.g. ``http://127.0.0.1:8000``.
+    token, client_id : str, optional
+        Sent as ``Authorization: Bearer`` and ``X-Catchsim-Client``.
+    timeout : float, s
+    """
+
+    def __init__(
+        self,
+        url: str,
+        token: str | None = None,
+        client_id: str | None = None,
+        timeout: float = 10.0,
+    ) -> None:
+        import httpx
+
+        self._httpx = httpx
+        self.url = url.rstrip("/")
+        self.client_id = client_id or f"http-{uuid.uuid4().hex[:8]}"
+        self.token = token
+        headers = {"content-type": "application/json", "x-catchsim-client": self.client_id}
+        if token:
+            headers["authorization"] = f"Bearer {token}"
+        self.http = httpx.Client(
+            base_url=self.url, headers=headers, timeout=timeout, trust_env=False
+        )
+        self.scene = self.call("info", {})["scene"]
+
+    def call(self, command: str, request: dict[str, Any]) -> dict[str, Any]:
+        try:
+            r = self.http.post(f"/v1/{command}", content=_dumps(request))
+        except self._httpx.TransportError as exc:
+            raise RemoteError("unavailable", f"{self.url}: {exc}") from exc
+        if r.status_code != 200:
+            raise RemoteError.from_body(r.content)
+        return r.json()
+
+    def subscribe(self, topic: str, callback: StateCallback) -> Callable[[], None]:
+        if topic != "state":
+            raise ValueError("the HTTP wire streams 'state' only; use zenoh for 'tracker'")
+        from websockets.sync.client import connect
+
+        ws_url = "ws" + self.url[len("http") :] + "/v1/stream"
+        headers = {"authorization": f"Bearer {self.token}"} if self.token else None
+        ws = connect(ws_url, additional_headers=headers)
+        stop = threading.Event()
+
+        def pump() -> None:
+            try:
+                for message in ws:
+                    if stop.is_set():
+                        break
+                    callback(json.loads(message))
+            except Exception:  # the socket closes when unsubscribing
+                pass
+
+        threading.Thread(target=pump, daemon=True, name="catchsim-ws").start()
+
+        def unsubscribe() -> None:
+            stop.set()
+            ws.close()
+
+        return unsubscribe
+
+    def close(self) -> None:
+        self.http.close()
