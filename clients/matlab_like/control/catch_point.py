@@ -4,7 +4,6 @@ The dissertation intersects the predicted trajectory with the reachable space an
 the intersection point nearest the current end-effector. Here the trajectory is sampled
 densely in time from now until it reaches the floor and each sample is tested with the
 analytic reachability test of :class:`~catchsim_client.control.arm3r.Arm3R`.
-
 """
 
 from __future__ import annotations
