@@ -45,19 +45,28 @@ def quintic_coefficients(
     """
     if duration <= 0.0:
         raise ValueError(f"duration must be positive, got {duration}")
-    y0, yd0, ydd0, y1, yd1, ydd1 = np.broadcast_arrays(
-        *(np.atleast_1d(np.asarray(v, dtype=float)) for v in (y0, yd0, ydd0, y1, yd1, ydd1))
+    u = 1.0 / float(duration)
+    u2, u3 = u * u, u * u * u
+    u4, u5 = u3 * u, u3 * u2
+    # The coefficients are linear in the boundary conditions (y0, yd0, ydd0, y1, yd1, ydd1):
+    # the first three rows are the start state, the last three solve the end conditions.
+    q = np.array(
+        [
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
+            [-10.0 * u3, -6.0 * u2, -1.5 * u, 10.0 * u3, -4.0 * u2, 0.5 * u],
+            [15.0 * u4, 8.0 * u3, 1.5 * u2, -15.0 * u4, 7.0 * u3, -u2],
+            [-6.0 * u5, -3.0 * u4, -0.5 * u3, 6.0 * u5, -3.0 * u4, 0.5 * u3],
+        ]
     )
-    T = float(duration)
-    # The three end conditions, less what the start terms already contribute, solved for
-    # the coefficients of t^3, t^4, t^5 in closed form.
-    dp = y1 - (y0 + yd0 * T + 0.5 * ydd0 * T**2)
-    dv = yd1 - (yd0 + ydd0 * T)
-    da = ydd1 - ydd0
-    c3 = (10.0 * dp - 4.0 * dv * T + 0.5 * da * T**2) / T**3
-    c4 = (-15.0 * dp + 7.0 * dv * T - da * T**2) / T**4
-    c5 = (6.0 * dp - 3.0 * dv * T + 0.5 * da * T**2) / T**5
-    return np.stack([y0, yd0, 0.5 * ydd0, c3, c4, c5])
+    values = (y0, yd0, ydd0, y1, yd1, ydd1)
+    shapes = [np.shape(v) for v in values]
+    shape = shapes[0] if shapes.count(shapes[0]) == 6 else np.broadcast_shapes(*shapes)
+    boundary = np.empty((6,) + (shape or (1,)))
+    for row, v in zip(boundary, values, strict=True):
+        row[...] = v
+    return q @ boundary
 
 
 def evaluate_quintic(
