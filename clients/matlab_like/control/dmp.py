@@ -125,41 +125,6 @@ def _step_gains(stiffness: float, damping: float, dt: float, n: int) -> tuple[Ar
     return phi[n], gains
 
 
-def goal_jump_velocity_bound(
-    dmp: DMP, delta_goal: ArrayLike, dt: float, tau: float | None = None
-) -> Array:
-    """Largest velocity change one control step can add when the goal jumps (:class:`DMP`).
-
-    A goal jump ``dg`` changes the input acceleration ``u`` by at most
-    ``|dg| (alpha_z beta_z + max_x |x sum psi w / sum psi| / |g_demo - y0_demo|) / tau^2``.
-    For ``beta_z <= alpha_z / 4`` (no overshoot) the velocity's response to an acceleration
-    impulse never exceeds 1 in magnitude, so after a step of ``dt`` the velocity departs from
-    the unperturbed run by at most ``dt`` times that. The scheme is exact for the
-    piecewise-linear input it integrates, so the bound holds for the discrete steps too.
-
-    Parameters
-    ----------
-    dmp : DMP
-        A fitted primitive with ``beta_z <= alpha_z / 4``.
-    delta_goal : array-like, shape (n_dims,)
-        Goal change, m.
-    dt : float
-        Control step, s.
-    tau : float, optional
-        Time constant in use, s; default the demonstration's.
-
-    Returns
-    -------
-    bound : ndarray, shape (n_dims,), m/s
-    """
-    if dmp.beta_z > dmp.alpha_z / 4.0:
-        raise ValueError("the bound needs beta_z <= alpha_z / 4 (no overshoot)")
-    tau = dmp.tau_ if tau is None else float(tau)
-    shape = np.max(np.abs(dmp._shape(np.linspace(0.0, 1.0, 4001))), axis=0)
-    gain = dmp.alpha_z * dmp.beta_z + shape * np.abs(dmp._inv_amplitude)
-    return np.abs(np.asarray(delta_goal, dtype=float)) * gain * (dt / tau**2)
-
-
 class DMP:
     """Discrete dynamic movement primitive of Ijspeert et al. 2013, any number of dimensions.
 
@@ -737,3 +702,59 @@ class _FinalVelocityStepper(DMPStepper):
     def _goal_drive(self) -> tuple[Array, Array]:
         u = _evaluate_pieces(self._u_pieces, self._span, (self.t - self._plan_t) + self._offsets)
         return self._gains @ u, u[-1]
+
+
+def goal_jump_velocity_bound(
+    dmp: DMP, delta_goal: ArrayLike, dt: float, x: float = 1.0, tau: float | None = None
+) -> Array:
+    """Most a goal jump at phase ``x`` can move the velocity within one control step.
+
+    The velocity's response to an acceleration impulse never exceeds 1 in magnitude when
+    ``beta_z <= alpha_z / 4`` (no overshoot), so over a step of ``dt`` the velocity departs
+    from the unperturbed run by at most ``dt * max |du|``, ``du`` the change of the input
+    acceleration during the step. The integrator is exact for the piecewise-linear input it
+    uses, so this holds for the discrete steps as well. With ``k' = 1 / (g_demo - y0_demo)``
+    (zero for a dimension the demonstration does not move) and ``shape`` the forcing term at
+    the demonstration's amplitude:
+
+    - :class:`DMP`: the goal jumps, ``du = dg (alpha_z beta_z + k' shape(x)) / tau^2``,
+      maximised over the phases the step visits. The two terms oppose each other early in
+      the movement, where the forcing holds the attractor back.
+    - :class:`FinalVelocityDMP`: the goal path is re-planned from its current state, so it
+      departs from the old one as the quintic from rest to ``(dg, 0, 0)`` over the remaining
+      time ``T``. With ``s = dt / T``: ``|du| tau^2 <= |dg| (alpha_z beta_z 10 s^3 + alpha_z
+      tau 30 s^2 / T + tau^2 60 s / T^2 + |k' shape|)``. Requires ``T >= dt``.
+
+    Parameters
+    ----------
+    dmp : DMP
+        A fitted primitive with ``beta_z <= alpha_z / 4``.
+    delta_goal : array-like, shape (n_dims,)
+        Goal change, m.
+    dt : float
+        Control step, s.
+    x : float
+        Phase at the start of the step in which the goal changes.
+    tau : float, optional
+        Time constant in use, s; default the demonstration's.
+
+    Returns
+    -------
+    bound : ndarray, shape (n_dims,), m/s
+    """
+    if dmp.beta_z > dmp.alpha_z / 4.0:
+        raise ValueError("the bound needs beta_z <= alpha_z / 4 (no overshoot)")
+    tau = dmp.tau_ if tau is None else float(tau)
+    xs = np.linspace(x * math.exp(-dmp.alpha_x * dt / tau), x, 201)
+    shape = dmp._shape(xs) * dmp._inv_amplitude
+    ab = dmp.alpha_z * dmp.beta_z
+    if isinstance(dmp, FinalVelocityDMP):
+        remaining = tau * (1.0 + math.log(x) / dmp.alpha_x)
+        if remaining < dt:
+            raise ValueError("no bound for a re-plan less than one step before the end")
+        s = dt / remaining
+        path = ab * 10.0 * s**3 + dmp.alpha_z * tau * 30.0 * s**2 / remaining
+        gain = path + tau * tau * 60.0 * s / remaining**2 + np.max(np.abs(shape), axis=0)
+    else:
+        gain = np.max(np.abs(ab + shape), axis=0)
+    return np.abs(np.asarray(delta_goal, dtype=float)) * gain * (dt / tau**2)
