@@ -1,1 +1,255 @@
-"""Perception and thrower commands: throw, tracker samples, camera images, ground truth."""
+"""Perception commands: ``throw``, ``get_tracker_samples``, ``get_camera_image``,
+``get_ground_truth``.
+
+Images travel as JSON on both transports (the registry path): ``rgb`` is a base64 PNG and
+``depth`` base64 of float32 little-endian metres along the optical axis, row-major
+(H, W), row 0 at the top. See docs/tracker.md.
+
+Importing this module registers the commands in :data:`catchsim_server.registry.REGISTRY`.
+"""
+
+from __future__ import annotations
+
+import base64
+from typing import TYPE_CHECKING, Annotated, Any
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, Field
+
+from catchsim_server.commands import MAX_COORD, MAX_SPEED, Empty, Vec3, _bounded
+from catchsim_server.errors import CommandError
+from catchsim_server.registry import Request, Response, command
+from catchsim_server.thrower import ReleaseState, Throw, throw_from_release, throw_from_seed
+
+if TYPE_CHECKING:
+    from catchsim_server.service import Service
+
+FLYING = ("phase_a", "flight")
+"""Task phases during which a new throw is refused."""
+
+
+# throw ---------------------------------------------------------------------------------------
+class Release(Request):
+    position: Vec3 = Field(description="ball centre at release, world, m")
+    velocity: Vec3 = Field(description="ball velocity at release, world, m/s")
+
+
+class ThrowRequest(Request):
+    seed: Annotated[int, Field(ge=0, lt=2**63)] | None = Field(
+        None, description="throw seed; the next throw of the service's seed stream if omitted"
+    )
+    release: Release | None = Field(None, description="explicit release state (not with seed)")
+
+
+class ThrowInfo(BaseModel):
+    """A throw's privileged description (only where the scene allows ground truth)."""
+
+    release_position: list[float] = Field(description="world, m")
+    release_velocity: list[float] = Field(description="world, m/s")
+    aim_point: list[float] = Field(description="world, m")
+    inside_aim: bool
+    landing_point: list[float] = Field(description="world, m (z = 0)")
+    flight_time: float = Field(description="release to z = 0, s")
+    phase_a_duration: float = Field(description="s")
+
+
+class ThrowResponse(Response):
+    throw_id: int
+    seed: int | None = Field(description="reproduces the throw; null for an explicit release")
+    start_time: float = Field(description="start of phase A, simulation clock, s")
+    release_time: float = Field(description="release, simulation clock, s")
+    throw: ThrowInfo | None = Field(
+        None, description="release, aim and landing; null unless privileged reads are allowed"
+    )
+
+
+def _throw_info(throw: Throw) -> ThrowInfo:
+    return ThrowInfo(
+        release_position=throw.release.position.tolist(),
+        release_velocity=throw.release.velocity.tolist(),
+        aim_point=throw.aim_point.tolist(),
+        inside_aim=throw.inside_aim,
+        landing_point=throw.landing_point.tolist(),
+        flight_time=throw.flight_time,
+        phase_a_duration=throw.phase_a_duration,
+    )
+
+
+def _explicit_throw(s: Service, release: Release) -> Throw:
+    position = _bounded(release.position, MAX_COORD, "release.position", "m")
+    velocity = _bounded(release.velocity, MAX_SPEED, "release.velocity", "m/s")
+    if position[2] <= s.scene.ball.radius:
+        raise CommandError(
+            "invalid_argument",
+            f"release.position z = {position[2]} m must be above the floor by more than the "
+            f"ball radius ({s.scene.ball.radius} m)",
+            "release.position.2",
+        )
+    return throw_from_release(ReleaseState(position, velocity), s.scene.throws)
+
+
+@command("throw", ThrowRequest, ThrowResponse, control=True)
+def throw(s: Service, req: ThrowRequest) -> ThrowResponse:
+    """Start a throw: by seed, the next of the seed stream, or an explicit release state.
+
+    Refused (``failed_precondition``) unless the simulation is running and no throw is in
+    phase A or flight.
+    """
+    if req.seed is not None and req.release is not None:
+        raise CommandError("invalid_argument", "give seed or release, not both", "release")
+    explicit = _explicit_throw(s, req.release) if req.release is not None else None
+    if s.state != "running":
+        raise CommandError("failed_precondition", f"cannot throw while {s.state}; send start")
+    if s.task.phase in FLYING:
+        raise CommandError(
+            "failed_precondition",
+            f"throw {s.task.throw_id} is still in {s.task.phase}; wait for its catch or landing",
+        )
+    if explicit is not None:
+        new = explicit
+    elif req.seed is not None:
+        new = throw_from_seed(req.seed, s.scene.throws)
+    else:
+        new = s.task.next_seeded_throw()
+    start = s.time
+    throw_id = s.task.start_throw(new, start)
+    return ThrowResponse(
+        throw_id=throw_id,
+        seed=new.seed,
+        start_time=start,
+        release_time=start + new.release_time,
+        throw=_throw_info(new) if s.scene.privileges.allow_ground_truth else None,
+    )
+
+
+# tracker samples -----------------------------------------------------------------------------
+class SamplesRequest(Request):
+    since_step: Annotated[int, Field(ge=0)] = Field(
+        0, description="samples reported at this control step or later (available_step)"
+    )
+
+
+class SamplesResponse(Response):
+    samples: list[dict[str, Any]] = Field(description="tracker samples, oldest first")
+    step: int = Field(description="current control step; ask since step + 1 next time")
+
+
+@command("get_tracker_samples", SamplesRequest, SamplesResponse)
+def get_tracker_samples(s: Service, req: SamplesRequest) -> SamplesResponse:
+    """Tracker samples kept since a given step (time, hand/ball points, velocities, validity)."""
+    return SamplesResponse(samples=s.tracker.samples_since(req.since_step), step=s.step_count)
+
+
+# camera image --------------------------------------------------------------------------------
+class ImageRequest(Request):
+    name: Annotated[str, Field(min_length=1, max_length=128)] | None = Field(
+        None, description="camera name; the scene's camera if omitted"
+    )
+    depth: bool = Field(True, description="include the depth image")
+
+
+class Intrinsics(BaseModel):
+    width: int
+    height: int
+    fx: float = Field(description="px")
+    fy: float = Field(description="px")
+    cx: float = Field(description="px, from the image's left edge")
+    cy: float = Field(description="px, from the image's top edge")
+
+
+class ImageResponse(Response):
+    name: str
+    width: int
+    height: int
+    time: float = Field(description="simulation time of the image, s")
+    step: int
+    rgb: str = Field(description="base64 PNG, 8-bit RGB")
+    depth: str | None = Field(
+        None, description="base64 float32 little-endian, (height, width), m along the optical axis"
+    )
+    near: float = Field(description="m")
+    far: float = Field(description="m; pixels showing nothing read far")
+    intrinsics: Intrinsics
+    view_matrix: list[float] = Field(description="world -> eye, 16 floats, column-major (OpenGL)")
+    projection_matrix: list[float] = Field(description="16 floats, column-major (OpenGL)")
+
+
+@command("get_camera_image", ImageRequest, ImageResponse)
+def get_camera_image(s: Service, req: ImageRequest) -> ImageResponse:
+    """RGB and depth of the scene's camera, rendered now (the full scene)."""
+    config = s.scene.camera
+    if req.name is not None and req.name != config.name:
+        raise CommandError(
+            "not_found", f"no camera named '{req.name}' (have '{config.name}')", "name"
+        )
+    if not config.enabled:
+        raise CommandError("failed_precondition", f"camera '{config.name}' is disabled", "name")
+    rgb, depth = s.tracker.image()
+    ok, png = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise CommandError("internal", "PNG encoding failed")
+    camera = s.tracker.camera
+    return ImageResponse(
+        name=config.name,
+        width=camera.width,
+        height=camera.height,
+        time=s.time,
+        step=s.step_count,
+        rgb=base64.b64encode(png.tobytes()).decode(),
+        depth=base64.b64encode(depth.astype("<f4").tobytes()).decode() if req.depth else None,
+        near=camera.near,
+        far=camera.far,
+        intrinsics=Intrinsics(**camera.intrinsics.as_dict()),
+        view_matrix=camera.view_list,
+        projection_matrix=camera.projection_list,
+    )
+
+
+# ground truth --------------------------------------------------------------------------------
+class BodyState(BaseModel):
+    position: list[float] = Field(description="world, m")
+    velocity: list[float] = Field(description="world, m/s")
+
+
+class GroundTruthResponse(Response):
+    time: float = Field(description="s")
+    step: int
+    phase: str = Field(description="idle, phase_a, flight, caught or landed")
+    ball: BodyState
+    hand: BodyState = Field(description="grip point (where the ball sits in the palm)")
+    throw_id: int
+    throw_seed: int | None
+    start_time: float | None = Field(description="start of phase A, simulation clock, s")
+    release_time: float | None = Field(description="release, simulation clock, s")
+    throw: ThrowInfo | None
+
+
+@command("get_ground_truth", Empty, GroundTruthResponse)
+def get_ground_truth(s: Service, req: Empty) -> GroundTruthResponse:
+    """True ball and hand state, phase and throw; refused unless the scene allows it."""
+    if not s.scene.privileges.allow_ground_truth:
+        raise CommandError(
+            "permission_denied", f"scene {s.scene.id} does not allow privileged reads"
+        )
+    world, task = s.world, s.task
+    current = task.throw
+    points = s.tracker.true_points()
+    hand_velocity = np.zeros(3)
+    if task.phase == "phase_a" and current is not None:
+        hand_velocity = current.hand_state(s.time - task.t0)[1]
+    return GroundTruthResponse(
+        time=s.time,
+        step=s.step_count,
+        phase=task.phase,
+        ball=BodyState(
+            position=points["ball"].tolist(),
+            velocity=world.velocity(world.ball.handle)[0].tolist(),
+        ),
+        hand=BodyState(position=points["hand"].tolist(), velocity=hand_velocity.tolist()),
+        throw_id=task.throw_id,
+        throw_seed=None if current is None else current.seed,
+        start_time=None if current is None else task.t0,
+        release_time=None if current is None else task.t0 + current.release_time,
+        throw=None if current is None else _throw_info(current),
+    )

@@ -18,8 +18,8 @@ class NoiseConfig(BaseModel):
     """Measurement noise of the 3-D points the tracker reports.
 
     ``depth``: sigma_z = sigma0 + k z^2 along the optical axis (z in m) and lateral noise
-    from half a pixel of centroid error; ``snr``: METHOD.md's white Gaussian noise at
-    ``snr_db`` per coordinate series; ``none``: exact.
+    sigma_xy = lateral_k z (~0.8 px at a 585 px focal length); ``snr``: METHOD.md's white
+    Gaussian noise at ``snr_db`` per coordinate series; ``none``: exact.
     """
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
@@ -28,6 +28,9 @@ class NoiseConfig(BaseModel):
     snr_db: float = Field(40.0, ge=0, le=120, description="dB, for model 'snr'")
     sigma0: float = Field(0.0, ge=0, le=0.1, description="m, for model 'depth'")
     k: float = Field(1.425e-3, ge=0, le=0.1, description="1/m, sigma_z = sigma0 + k z^2")
+    lateral_k: float = Field(
+        1.4e-3, ge=0, le=0.1, description="m/m, sigma_x = sigma_y = lateral_k z, for 'depth'"
+    )
 
 
 class CameraConfig(BaseModel):
@@ -50,6 +53,9 @@ class CameraConfig(BaseModel):
     position: Vec3 = Field([-0.4, -0.6, 1.5], description="optical centre, world, m")
     target: Vec3 = Field([3.5, 0.0, 1.3], description="a point on the optical axis, world, m")
     up: Vec3 = [0.0, 0.0, 1.0]
+    velocity_window: int = Field(
+        5, ge=2, le=50, description="samples in the causal line fit giving velocities"
+    )
     noise: NoiseConfig = NoiseConfig()
 
     @model_validator(mode="after")
