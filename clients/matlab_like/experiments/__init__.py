@@ -4,4 +4,6 @@
 module that holds it; modules are imported only when chosen so torch stays out of start-up.
 """
 
-EXPERIMENTS: dict[str, str] = {}
+EXPERIMENTS: dict[str, str] = {
+    "dmp": "catchsim_client.experiments.dmp_figures",
+}
