@@ -341,11 +341,15 @@ class World:
         return obj.type == "body" and obj.body != self.robot and obj.name != "floor"
 
     def set_pose(self, handle: int, position: np.ndarray, orientation: np.ndarray) -> None:
-        """Teleport a free body (see :meth:`is_movable`)."""
+        """Teleport a free body, keeping its velocity (see :meth:`is_movable`)."""
         obj = self._by_handle[handle]
+        cid = self._cid
+        # resetBasePositionAndOrientation zeroes the twist; a teleport should keep it
+        lin, ang = pb.getBaseVelocity(obj.body, physicsClientId=cid)
         pb.resetBasePositionAndOrientation(
-            obj.body, position.tolist(), orientation.tolist(), physicsClientId=self._cid
+            obj.body, position.tolist(), orientation.tolist(), physicsClientId=cid
         )
+        pb.resetBaseVelocity(obj.body, lin, ang, physicsClientId=cid)
 
     def set_velocity(self, handle: int, linear: np.ndarray, angular: np.ndarray) -> None:
         """Set a free body's twist at the current step instant (see module notes)."""

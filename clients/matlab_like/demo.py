@@ -11,7 +11,6 @@ import argparse
 import math
 
 import numpy as np
-
 from catchsim_client import remote_api as vrep
 from catchsim_client.embedded import EmbeddedServer
 

@@ -38,7 +38,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from catchsim_client.client import Client
 from catchsim_client.wire import RemoteError
 
@@ -123,13 +122,17 @@ def simxStart(
 
 
 def simxFinish(clientID: int) -> None:
-    """Close one connection, or all with ``clientID = -1``."""
+    """Close one connection (giving up the control lease), or all with ``clientID = -1``."""
     ids = list(_connections) if clientID == -1 else [clientID]
     for cid in ids:
         conn = _connections.pop(cid, None)
         if conn is not None:
             if conn.unsubscribe is not None:
                 conn.unsubscribe()
+            try:
+                conn.client.call("release_control")
+            except RemoteError:
+                pass  # the server may already be gone; closing is all that is left
             conn.client.close()
 
 

@@ -175,23 +175,28 @@ class HttpWire:
 
         ws_url = "ws" + self.url[len("http") :] + "/v1/stream"
         headers = {"authorization": f"Bearer {self.token}"} if self.token else None
-        ws = connect(ws_url, additional_headers=headers)
-        stop = threading.Event()
+        opened = threading.Event()
+        holder: list[Any] = []
 
         def pump() -> None:
             try:
-                for message in ws:
-                    if stop.is_set():
-                        break
-                    callback(json.loads(message))
-            except Exception:  # the socket closes when unsubscribing
-                pass
+                with connect(ws_url, additional_headers=headers) as ws:
+                    holder.append(ws)
+                    opened.set()
+                    for message in ws:
+                        callback(json.loads(message))
+            except Exception as exc:  # closing the socket ends the loop
+                holder.append(exc)
+            finally:
+                opened.set()
 
         threading.Thread(target=pump, daemon=True, name="catchsim-ws").start()
+        opened.wait(self.http.timeout.connect or 10.0)
+        if not holder or isinstance(holder[0], Exception):
+            raise RemoteError("unavailable", f"cannot open the state stream at {ws_url}")
 
         def unsubscribe() -> None:
-            stop.set()
-            ws.close()
+            holder[0].close()
 
         return unsubscribe
 

@@ -1,0 +1,100 @@
+"""The server's command line: ready line, bad scenes, busy ports, bad flags."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from catchsim_client.embedded import free_port
+
+from catchsim_server.scene import SceneError, load_scene
+
+CLI = [sys.executable, "-m", "catchsim_server.cli"]
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=60)
+
+
+def test_bad_scene_names_file_field_and_reason(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        (Path(load_scene("catch_6dof").source))
+        .read_text()
+        .replace("control_dt: 0.01", "control_dt: 0.011")
+    )
+    with pytest.raises(SceneError) as err:
+        load_scene(bad)
+    message = str(err.value)
+    assert str(bad) in message and "physics" in message and "integer multiple" in message
+    done = run_cli(
+        "--scene",
+        str(bad),
+        "--http",
+        f"127.0.0.1:{free_port()}",
+        "--listen",
+        f"tcp/127.0.0.1:{free_port()}",
+    )
+    assert done.returncode != 0
+    assert "bad scene" in done.stderr and "integer multiple" in done.stderr
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        (
+            "id: x\nrobot: {urdf: a.urdf, joints: [], home: [], end_effector_link: l}\n",
+            "robot.joints",
+        ),
+        ("id: Bad-Id\n", "id"),
+        ("- just\n- a list\n", "mapping"),
+        ("id: [unclosed\n", "YAML"),
+    ],
+)
+def test_scene_errors(tmp_path: Path, text: str, field: str) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    with pytest.raises(SceneError, match=field):
+        load_scene(path)
+
+
+def test_unknown_scene_lists_the_shipped_ones() -> None:
+    done = run_cli("--scene", "no_such_scene", "--no-zenoh")
+    assert done.returncode != 0 and "catch_6dof" in done.stderr
+
+
+def test_busy_http_port_fails_clearly() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        done = run_cli("--http", f"127.0.0.1:{port}", "--listen", f"tcp/127.0.0.1:{free_port()}")
+    assert done.returncode != 0 and "cannot bind HTTP" in done.stderr
+
+
+def test_busy_zenoh_port_fails_clearly() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        done = run_cli("--no-http", "--listen", f"tcp/127.0.0.1:{port}")
+    assert done.returncode != 0 and "cannot open zenoh" in done.stderr
+
+
+def test_help_lists_the_contract_flags() -> None:
+    done = run_cli("--help")
+    for flag in (
+        "--scene",
+        "--http",
+        "--listen",
+        "--connect",
+        "--mode",
+        "--no-http",
+        "--no-zenoh",
+        "--token",
+        "--seed",
+    ):
+        assert flag in done.stdout
