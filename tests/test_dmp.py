@@ -156,8 +156,8 @@ def test_substeps_converge(demo: np.ndarray) -> None:
     fine = DMP(1, max_substep=1e-4).fit(T, demo).rollout(T)[0]
     default = DMP(1).fit(T, demo).rollout(T)[0]
     coarse = DMP(1, max_substep=DT).fit(T, demo).rollout(T)[0]
-    assert np.max(np.abs(default - fine)) < 1e-5
-    assert np.max(np.abs(coarse - fine)) < 1e-3
+    assert np.max(np.abs(default - fine)) < 5e-6
+    assert np.max(np.abs(coarse - fine)) < 3e-4
 
 
 def test_stepper_accepts_tau_mid_movement_and_starts_from_a_moving_state(dmp: DMP) -> None:
