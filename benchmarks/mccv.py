@@ -1,0 +1,156 @@
+"""Cross-validation sweep benchmark: full-sweep wall time, batched speed-up, predict cost.
+
+    python benchmarks/mccv.py            # full sweep (two networks, 19 layouts x 50 folds)
+    python benchmarks/mccv.py --quick    # a small smoke run of every figure
+
+Data: ``catchsim_client.dataset.generate`` (1000 cross-validation throws, seed 1; 500 test
+throws, seed 2), METHOD.md's defaults. Prints one table, targets beside the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import timeit
+
+import numpy as np
+import torch
+from catchsim_client.dataset import anticipation_arrays, generate
+from catchsim_client.predictors.fnn import MinMax, flatten_inputs
+from catchsim_client.predictors.mccv import run_mccv
+from catchsim_client.predictors.training import nguyen_widrow, train
+
+
+def subset_data(
+    X: np.ndarray, Y: np.ndarray, networks: int, dtype: torch.dtype, seed: int
+) -> dict[str, torch.Tensor]:
+    """Position networks on ``networks`` random 75/25 splits, scaled per split."""
+    rng = np.random.default_rng(seed)
+    Xf = flatten_inputs(X)
+    parts: dict[str, list[np.ndarray]] = {"X_train": [], "T_train": [], "X_val": [], "T_val": []}
+    for _ in range(networks):
+        p = rng.permutation(len(Xf))
+        tr, va = p[:750], p[750:]
+        xs, ys = MinMax.fit(Xf[tr]), MinMax.fit(Y[tr, :3])
+        parts["X_train"].append(xs.transform(Xf[tr]))
+        parts["T_train"].append(ys.transform(Y[tr, :3]))
+        parts["X_val"].append(xs.transform(Xf[va]))
+        parts["T_val"].append(ys.transform(Y[va, :3]))
+    data = {k: torch.tensor(np.stack(v), dtype=dtype) for k, v in parts.items()}
+    data["mask"] = torch.ones(networks, 3, dtype=dtype)
+    return data
+
+
+def speedup(
+    X: np.ndarray, Y: np.ndarray, networks: int, neurons: int, iters: int, dtype: torch.dtype
+) -> dict[str, float]:
+    """Batched training of ``networks`` nets against a Python loop over single nets.
+
+    Patience is set above ``iters`` so both runs do exactly ``iters`` epochs per network.
+    """
+    data = subset_data(X, Y, networks, dtype, seed=11)
+    data["n_params"] = torch.full((networks,), neurons * 121 + 3 * (neurons + 1))
+    init = nguyen_widrow(
+        np.random.default_rng(5), np.full(networks, neurons), np.full(networks, 3), 120
+    )
+    options = {"max_iter": iters, "patience": iters + 1}
+    start = time.perf_counter()
+    batched = train(init, data, **options)
+    t_batched = time.perf_counter() - start
+    start = time.perf_counter()
+    singles = [
+        train(
+            {k: v[b : b + 1] for k, v in init.items()},
+            {k: v[b : b + 1] for k, v in data.items()},
+            **options,
+        )
+        for b in range(networks)
+    ]
+    t_loop = time.perf_counter() - start
+    loop_val = np.array([s.best_val[0] for s in singles])
+    return {
+        "batched_s": t_batched,
+        "loop_s": t_loop,
+        "speedup": t_loop / t_batched,
+        "max_val_diff": float(np.max(np.abs(loop_val - batched.best_val) / loop_val)),
+        "val_mean": float(batched.best_val.mean()),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small smoke run")
+    parser.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+
+    n_cv, n_test = (300, 150) if args.quick else (1000, 500)
+    X_cv, Y_cv = anticipation_arrays(generate(n_cv, seed=1, progress=False))
+    X_test, Y_test = anticipation_arrays(generate(n_test, seed=2, progress=False))
+
+    sweep = {
+        "neurons": [2, 10, 20] if args.quick else range(2, 21),
+        "folds": 5 if args.quick else 50,
+        "max_iter": 300 if args.quick else 5000,
+    }
+    result = run_mccv(X_cv, Y_cv, X_test, Y_test, archetype="two", threads=args.threads, **sweep)
+    layouts = len(result.neurons)
+
+    sub_nets, sub_iters = (8, 50) if args.quick else (40, 200)
+    fast = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float32)
+    wide = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float64)
+
+    x = flatten_inputs(X_test[:1])[0]
+    model = result.best_model
+    per_call = min(timeit.repeat(lambda: model.predict(x), number=2000, repeat=5)) / 2000
+
+    rows = [
+        (
+            f"full sweep: two nets, {layouts} layouts x {sweep['folds']} folds, "
+            f"<= {sweep['max_iter']} it",
+            f"{result.wall_time:.1f} s",
+            "<= 300 s (19 x 50 x 5000)",
+        ),
+        (
+            "  epochs per net (mean / max)",
+            f"{result.epochs.mean():.0f} / {result.epochs.max()}",
+            "",
+        ),
+        (
+            f"batched vs loop, {sub_nets} nets x 10 neurons x {sub_iters} it (float32)",
+            f"{fast['speedup']:.1f} x ({fast['loop_s']:.1f} s / {fast['batched_s']:.2f} s)",
+            ">= 10 x",
+        ),
+        ("  same result (max rel. diff of best val MSE)", f"{fast['max_val_diff']:.1e}", ""),
+        (
+            "  float64 instead: batched time, speed-up",
+            f"{wide['batched_s']:.2f} s, {wide['speedup']:.1f} x",
+            "",
+        ),
+        (
+            "  float32 vs float64 mean best val MSE",
+            f"{fast['val_mean']:.4e} vs {wide['val_mean']:.4e}",
+            "",
+        ),
+        ("numpy predict, one input (120,)", f"{per_call * 1e6:.1f} us", "microseconds"),
+        (
+            f"best layout (pos, vel) and test errors, {n_cv}/{n_test} throws",
+            f"{result.best_layout['position']}, {result.best_layout['velocity']}: "
+            f"{result.test_errors['position_error']:.3e} m, "
+            f"{result.test_errors['velocity_error']:.3f} m/s",
+            "dissertation 9, 7: 2.44e-2 m, 0.471 m/s",
+        ),
+    ]
+    width = max(len(r[0]) for r in rows)
+    value_width = max(len(r[1]) for r in rows)
+    print(f"{'figure':<{width}}  {'measured':<{value_width}}  target")
+    for name, value, target in rows:
+        print(f"{name:<{width}}  {value:<{value_width}}  {target}")
+    print(f"threads {args.threads}, torch {torch.__version__}, python {sys.version.split()[0]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

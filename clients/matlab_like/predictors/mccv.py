@@ -1,0 +1,347 @@
+"""Monte Carlo cross-validation of the anticipation networks (METHOD.md section 2).
+
+For each archetype sub-network and each layout (hidden neurons), K folds split the
+cross-validation throws 75/25 into training and validation at random; every fold trains
+one network, scaled on its own training split. Per layout the fold with the lowest
+validation error is kept and its error on the fixed test set is the layout's test error;
+per sub-network the layout with the lowest test error wins. Sub-networks are chosen
+independently, so the two-network archetype may pair, say, 9 position neurons with 7
+velocity neurons.
+
+Errors: validation and test selection use the training objective, the MSE of the scaled
+outputs (MATLAB ``mse`` after ``mapminmax``). Reported errors are in physical units: the
+position error is the mean over throws of the Euclidean distance between predicted and true
+release positions (m), the velocity error likewise (m/s), and per component the RMSE.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import multiprocessing
+import platform
+import time
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from .fnn import (
+    ARCHETYPES,
+    OUTPUT_NAMES,
+    POSITION,
+    VELOCITY,
+    MinMax,
+    NumpyFNN,
+    Subnet,
+    flatten_inputs,
+)
+from .training import TrainResult, nguyen_widrow, train
+
+
+def data_hash(X: NDArray, Y: NDArray) -> str:
+    """sha256 of the float64 bytes of X then Y."""
+    digest = hashlib.sha256()
+    for a in (X, Y):
+        digest.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return digest.hexdigest()
+
+
+def release_errors(Y_pred: NDArray, Y_true: NDArray) -> dict[str, float]:
+    """Position error (m) and velocity error (m/s) as mean Euclidean distances, and RMSEs.
+
+    Parameters
+    ----------
+    Y_pred, Y_true : ndarray, shape (N, 6)
+    """
+    diff = np.asarray(Y_pred) - np.asarray(Y_true)
+    out = {
+        "position_error": float(np.linalg.norm(diff[:, POSITION], axis=1).mean()),
+        "velocity_error": float(np.linalg.norm(diff[:, VELOCITY], axis=1).mean()),
+    }
+    for k, name in enumerate(OUTPUT_NAMES):
+        out[f"rmse_{name}"] = float(np.sqrt(np.mean(diff[:, k] ** 2)))
+    return out
+
+
+@dataclass
+class MCCVResult:
+    """Everything a results table needs, as plain arrays.
+
+    Attributes
+    ----------
+    archetype : str
+    subnets : list of str
+        Sub-network names, axis 1 of the arrays below.
+    neurons : ndarray of int, shape (n_layouts,)
+        Axis 0 of the arrays below.
+    val_mse : ndarray, shape (n_layouts, n_subnets, folds)
+        Best validation MSE of every fold's network (scaled units).
+    epochs, best_epoch : ndarray of int, shape (n_layouts, n_subnets, folds)
+    best_fold : ndarray of int, shape (n_layouts, n_subnets)
+    test_mse : ndarray, shape (n_layouts, n_subnets)
+        Scaled-output test MSE of each layout's best-fold network.
+    test_rmse : ndarray, shape (n_layouts, n_subnets, 6)
+        Test RMSE per output (m, m/s) of each best-fold network; NaN where it has no output.
+    best_layout : dict of str to int
+        Winning neuron count of each sub-network.
+    models : dict of (str, int) to Subnet
+        The best-fold network of every (sub-network, neurons).
+    best_model : NumpyFNN
+        The winning layouts put together.
+    test_errors : dict of str to float
+        :func:`release_errors` of ``best_model`` on the test set.
+    wall_time : float
+        Seconds spent training.
+    options : dict
+    """
+
+    archetype: str
+    subnets: list[str]
+    neurons: NDArray[np.int64]
+    val_mse: NDArray[np.float64]
+    epochs: NDArray[np.int64]
+    best_epoch: NDArray[np.int64]
+    best_fold: NDArray[np.int64]
+    test_mse: NDArray[np.float64]
+    test_rmse: NDArray[np.float64]
+    best_layout: dict[str, int]
+    models: dict[tuple[str, int], Subnet]
+    best_model: NumpyFNN
+    test_errors: dict[str, float]
+    wall_time: float
+    options: dict = field(default_factory=dict)
+
+    def to_rows(self) -> list[dict]:
+        """One dict per (sub-network, layout): best fold, errors, epochs; table-ready."""
+        rows = []
+        for i, h in enumerate(self.neurons):
+            for j, name in enumerate(self.subnets):
+                fold = int(self.best_fold[i, j])
+                row = {
+                    "archetype": self.archetype,
+                    "subnet": name,
+                    "neurons": int(h),
+                    "best_fold": fold,
+                    "val_mse": float(self.val_mse[i, j, fold]),
+                    "val_mse_median": float(np.median(self.val_mse[i, j])),
+                    "test_mse": float(self.test_mse[i, j]),
+                    "epochs": int(self.epochs[i, j, fold]),
+                    "best_epoch": int(self.best_epoch[i, j, fold]),
+                    "selected": self.best_layout[name] == int(h),
+                }
+                for k, out in enumerate(OUTPUT_NAMES):
+                    if not np.isnan(self.test_rmse[i, j, k]):
+                        row[f"test_rmse_{out}"] = float(self.test_rmse[i, j, k])
+                rows.append(row)
+        return rows
+
+
+def _folds(rng: np.random.Generator, n: int, folds: int, train_fraction: float) -> NDArray:
+    n_train = int(round(train_fraction * n))
+    return np.stack([rng.permutation(n) for _ in range(folds)]), n_train
+
+
+def _train_task(task: tuple, shared: dict, mask: torch.Tensor, options: dict, threads: int):
+    torch.set_num_threads(threads)
+    _, per_net, outs, init, n_params = task
+    repeat = len(per_net) // len(mask)
+    data = {k: v.repeat(repeat, 1, 1) for k, v in shared.items()}
+    data["mask"] = mask.repeat(repeat, 1)
+    data["n_params"] = torch.tensor(n_params)
+    return train(init, data, **options)
+
+
+def _train_all(
+    tasks: list[tuple], shared: dict, mask: torch.Tensor, options: dict, workers: int, threads: int
+) -> list[TrainResult]:
+    """Train every layout batch, in this process or in ``workers`` spawned ones."""
+    if workers <= 1:
+        return [_train_task(t, shared, mask, options, threads) for t in tasks]
+    # The widest layouts go first so the last batches to finish are the cheap ones.
+    order = sorted(range(len(tasks)), key=lambda i: -int(tasks[i][1].max()))
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = {
+            i: pool.submit(_train_task, tasks[i], shared, mask, options, threads) for i in order
+        }
+        return [futures[i].result() for i in range(len(tasks))]
+
+
+def run_mccv(
+    X_cv: NDArray,
+    Y_cv: NDArray,
+    X_test: NDArray,
+    Y_test: NDArray,
+    archetype: str = "two",
+    neurons: Iterable[int] = range(2, 21),
+    folds: int = 50,
+    max_iter: int = 5000,
+    patience: int = 250,
+    seed: int = 0,
+    optimizer: str = "scg",
+    train_fraction: float = 0.75,
+    dtype: torch.dtype = torch.float32,
+    threads: int | None = None,
+    layouts_per_batch: int = 1,
+    workers: int = 1,
+) -> MCCVResult:
+    """Monte Carlo cross-validation sweep of one archetype.
+
+    Parameters
+    ----------
+    X_cv : ndarray, shape (N, L, 6)
+        Cross-validation inputs (m, m/s), first L phase-A samples.
+    Y_cv : ndarray, shape (N, 6)
+        Release position (m) and velocity (m/s).
+    X_test, Y_test : ndarray, shapes (M, L, 6) and (M, 6)
+        The fixed test set, never trained on.
+    archetype : {"one", "two", "four"}
+    neurons : iterable of int
+        Layouts (hidden neurons) to sweep.
+    folds : int
+        K, the number of random splits.
+    max_iter, patience, optimizer
+        See :func:`.training.train`.
+    seed : int
+        Fixes the splits and the initial weights.
+    train_fraction : float
+        Training share of each split.
+    dtype : torch.dtype
+        Training precision; float32 by default (see ``docs/predictors.md``).
+    threads : int, optional
+        torch intra-op threads; default all cores.
+    layouts_per_batch : int
+        Layouts trained together in one batched model (zero-padded to the widest).
+    workers : int
+        Processes training layout batches side by side, each with ``threads`` threads;
+        1 trains in this process.
+    """
+    arch = ARCHETYPES[archetype]
+    neurons = np.array(sorted(set(neurons)), dtype=np.int64)
+    threads = threads or torch.get_num_threads()
+    torch.set_num_threads(threads)
+    rng = np.random.default_rng(seed)
+    Xc, Xt = flatten_inputs(X_cv), flatten_inputs(X_test)
+    Y_cv, Y_test = np.asarray(Y_cv, dtype=float), np.asarray(Y_test, dtype=float)
+    perms, n_train = _folds(rng, len(Xc), folds, train_fraction)
+    x_scales = [MinMax.fit(Xc[p[:n_train]]) for p in perms]
+    y_scales = [MinMax.fit(Y_cv[p[:n_train]]) for p in perms]
+    S, n_out, n_in = len(arch.subnets), arch.max_outputs, Xc.shape[1]
+    outputs = np.array([len(cols) for _, cols in arch.subnets] * folds)
+
+    def fold_tensors(rows: slice) -> tuple[torch.Tensor, torch.Tensor]:
+        xs, ts = [], []
+        for f, p in enumerate(perms):
+            idx = p[rows]
+            x = x_scales[f].transform(Xc[idx])
+            y = y_scales[f].transform(Y_cv[idx])
+            for _, cols in arch.subnets:
+                t = np.zeros((len(idx), n_out))
+                t[:, : len(cols)] = y[:, cols]
+                xs.append(x)
+                ts.append(t)
+        return torch.tensor(np.stack(xs), dtype=dtype), torch.tensor(np.stack(ts), dtype=dtype)
+
+    X_train, T_train = fold_tensors(slice(0, n_train))
+    X_val, T_val = fold_tensors(slice(n_train, None))
+    mask = torch.tensor(np.arange(n_out)[None, :] < outputs[:, None], dtype=dtype)
+
+    shape = (len(neurons), S, folds)
+    val_mse, epochs, best_epoch = np.zeros(shape), np.zeros(shape, int), np.zeros(shape, int)
+    weights_of: dict[tuple[int, int, int], dict[str, NDArray]] = {}
+    tasks = []
+    for first in range(0, len(neurons), layouts_per_batch):
+        group = neurons[first : first + layouts_per_batch]
+        per_net = np.repeat(group, S * folds)
+        outs = np.tile(outputs, len(group))
+        init = nguyen_widrow(rng, per_net, outs, n_in)
+        n_params = per_net * (n_in + 1) + outs * (per_net + 1)
+        tasks.append((first, per_net, outs, init, n_params))
+    shared = {"X_train": X_train, "T_train": T_train, "X_val": X_val, "T_val": T_val}
+    options = {"max_iter": max_iter, "patience": patience, "optimizer": optimizer}
+    start = time.perf_counter()
+    for (first, per_net, outs, _, _), result in zip(
+        tasks, _train_all(tasks, shared, mask, options, workers, threads), strict=True
+    ):
+        for b in range(len(per_net)):
+            g, rest = divmod(b, S * folds)
+            f, s = divmod(rest, S)
+            i = first + g
+            val_mse[i, s, f] = result.best_val[b]
+            epochs[i, s, f] = result.epochs[b]
+            best_epoch[i, s, f] = result.best_epoch[b]
+            h, o = int(per_net[b]), int(outs[b])
+            weights_of[i, s, f] = {
+                "W1": result.weights["W1"][b, :h],
+                "b1": result.weights["b1"][b, :h],
+                "W2": result.weights["W2"][b, :o, :h],
+                "b2": result.weights["b2"][b, :o],
+            }
+    wall_time = time.perf_counter() - start
+
+    best_fold = val_mse.argmin(axis=2)
+    test_mse = np.zeros(shape[:2])
+    test_rmse = np.full(shape[:2] + (6,), np.nan)
+    models: dict[tuple[str, int], Subnet] = {}
+    for i, h in enumerate(neurons):
+        for s, (name, cols) in enumerate(arch.subnets):
+            f = int(best_fold[i, s])
+            net = Subnet(
+                columns=cols,
+                x_scale=x_scales[f],
+                y_scale=y_scales[f].select(cols),
+                **weights_of[i, s, f],
+            )
+            models[name, int(h)] = net
+            pred = net.predict(Xt)
+            scaled = net.y_scale.transform(pred) - net.y_scale.transform(Y_test[:, cols])
+            test_mse[i, s] = float(np.mean(scaled**2))
+            test_rmse[i, s, list(cols)] = np.sqrt(np.mean((pred - Y_test[:, cols]) ** 2, axis=0))
+    winners = test_mse.argmin(axis=0)
+    best_layout = {name: int(neurons[winners[s]]) for s, (name, _) in enumerate(arch.subnets)}
+    options = {
+        "folds": folds,
+        "max_iter": max_iter,
+        "patience": patience,
+        "seed": seed,
+        "optimizer": optimizer,
+        "train_fraction": train_fraction,
+        "dtype": str(dtype).removeprefix("torch."),
+        "layouts_per_batch": layouts_per_batch,
+        "workers": workers,
+        "threads": threads,
+    }
+    metadata = {
+        "L": int(np.asarray(X_cv).shape[1]),
+        "archetype": archetype,
+        "layouts": best_layout,
+        "flatten": "sample-major [x y z vx vy vz] per sample",
+        "data_hash": data_hash(X_cv, Y_cv),
+        "training": options,
+        "versions": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "torch": torch.__version__,
+        },
+    }
+    best_model = NumpyFNN([models[name, best_layout[name]] for name, _ in arch.subnets], metadata)
+    return MCCVResult(
+        archetype=archetype,
+        subnets=[name for name, _ in arch.subnets],
+        neurons=neurons,
+        val_mse=val_mse,
+        epochs=epochs,
+        best_epoch=best_epoch,
+        best_fold=best_fold,
+        test_mse=test_mse,
+        test_rmse=test_rmse,
+        best_layout=best_layout,
+        models=models,
+        best_model=best_model,
+        test_errors=release_errors(best_model.predict(Xt), Y_test),
+        wall_time=wall_time,
+        options=options,
+    )
