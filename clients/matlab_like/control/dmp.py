@@ -118,7 +118,7 @@ def _step_gains(stiffness: float, damping: float, dt: float, n: int) -> tuple[Ar
     gb = np.array([(-damping * ga[0] / h - (ga[1] / h - 1.0)) / stiffness, ga[0] / h])
     # Node j's input reaches the end through Phi^(n-1-j) from its own substep and
     # Phi^(n-j) from the one before it.
-    back = phi[n - 1 :: -1] if n > 1 else phi[:1]
+    back = phi[n - 1 :: -1]
     gains = np.zeros((2, n + 1))
     gains[:, :n] += (back @ (ga - gb)).T
     gains[:, 1:] += (back @ gb).T
