@@ -6,4 +6,5 @@ module that holds it; modules are imported only when chosen so torch stays out o
 
 EXPERIMENTS: dict[str, str] = {
     "dmp": "catchsim_client.experiments.dmp_figures",
+    "tracker": "catchsim_client.experiments.tracker_pictures",
 }
