@@ -76,6 +76,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds the control lease outlives its holder's last command",
     )
     p.add_argument(
+        "--camera",
+        choices=["scene", "off", "ideal", "render"],
+        default="scene",
+        help="override the scene's tracker camera: off, ideal (truth plus noise, no "
+        "rendering) or render (default: as the scene says)",
+    )
+    p.add_argument(
         "--free-running",
         action="store_true",
         help="start in free-running (real-time) mode instead of synchronous",
@@ -105,6 +112,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         scene = load_scene(args.scene)
     except SceneError as exc:
         return _fail(f"bad scene: {exc}")
+    if args.camera != "scene":
+        camera = scene.camera.model_copy(
+            update={"enabled": False}
+            if args.camera == "off"
+            else {"enabled": True, "mode": args.camera}
+        )
+        scene = scene.model_copy(update={"camera": camera})
 
     sock = None
     if not args.no_http:

@@ -21,6 +21,8 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
+from pydantic import BaseModel
+
 from catchsim_server import __version__
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import PreparedCall, load_builtin_commands
@@ -197,6 +199,18 @@ class Service:
                 sink.send(message)
 
     # calls --------------------------------------------------------------------------------
+    def _execute(self, call: PreparedCall) -> BaseModel:
+        self.caller = call.meta.client
+        lease = (self.lease.holder, self.lease.expires)
+        try:
+            if call.command.control:
+                self.lease.check(call.meta.client, time.monotonic())
+            return call.command.handler(self, call.request)
+        except CommandError:
+            # a refused command must not even have taken the lease
+            self.lease.holder, self.lease.expires = lease
+            raise
+
     def run(self, call: PreparedCall) -> dict[str, Any]:
         """Run a prepared call here and now (service thread only); return the response dict.
 
@@ -205,10 +219,7 @@ class Service:
         CommandError
             The command was refused and changed nothing.
         """
-        self.caller = call.meta.client
-        if call.command.control:
-            self.lease.check(call.meta.client, time.monotonic())
-        return call.command.handler(self, call.request).model_dump(mode="json")
+        return self._execute(call).model_dump(mode="json")
 
     def run_json(self, call: PreparedCall) -> tuple[CommandError | None, bytes]:
         """Like :meth:`run`, encoded: ``(None, JSON body)`` or ``(error, error body)``.
@@ -216,7 +227,7 @@ class Service:
         Never raises: a handler bug becomes an ``internal`` error, not a dead thread.
         """
         try:
-            return None, json.dumps(self.run(call), separators=(",", ":")).encode()
+            return None, self._execute(call).model_dump_json().encode()
         except CommandError as exc:
             return exc, json.dumps(exc.body()).encode()
         except Exception as exc:

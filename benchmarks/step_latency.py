@@ -1,0 +1,146 @@
+"""Remote ``step`` overhead against the same step in process, and the floors under it.
+
+    python benchmarks/step_latency.py [--steps 2000]
+
+Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1}`` on
+``catch_6dof`` (camera off, synchronous, 100 Hz control = 4 physics steps per call):
+
+* in process: the service's full command path (prepare, validate, handler, JSON) with no
+  transport;
+* zenoh and HTTP: the same command from another process to ``catchsim-server``;
+* raw echoes: a zenoh queryable (replying from a worker thread, as the server does) and an
+  async FastAPI route, each returning a payload the size of a step reply.
+
+Targets: zenoh step <= 1.3 x (zenoh echo + in-process step); HTTP step <= 1.3 x (FastAPI
+echo + in-process step); sim seconds per wall second over zenoh >= 25.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+from catchsim_client.embedded import EmbeddedServer, free_port
+from catchsim_client.wire import ZenohWire
+from catchsim_server.registry import CallMeta, prepare
+from catchsim_server.scene import load_scene
+from catchsim_server.service import Service
+
+HERE = Path(__file__).resolve().parent
+
+
+def timed(fn, n: int, warmup: int = 200) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def in_process(n: int) -> tuple[list[float], int]:
+    scene = load_scene("catch_6dof")
+    scene = scene.model_copy(update={"camera": scene.camera.model_copy(update={"enabled": False})})
+    service = Service(scene)
+    service.state = "running"
+    raw = b'{"n":1}'
+
+    def once() -> bytes:
+        return service.run_json(prepare("step", raw, CallMeta(), None))[1]
+
+    size = len(once())
+    times = timed(once, n)
+    service.close()
+    return times, size
+
+
+def start_echo(kind: str, where: str) -> subprocess.Popen[str]:
+    proc = subprocess.Popen([sys.executable, str(HERE / "echo_servers.py"), kind, where],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().startswith("echo ready")
+    return proc
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2000)
+    args = parser.parse_args()
+    n = args.steps
+
+    t_local, size = in_process(n)
+    payload = json.dumps({"pad": "x" * (size - 11)}).encode()
+
+    zport, hport = free_port(), free_port()
+    zecho = start_echo("zenoh", f"tcp/127.0.0.1:{zport}")
+    hecho = start_echo("http", f"127.0.0.1:{hport}")
+    try:
+        zwire = ZenohWire([f"tcp/127.0.0.1:{zport}"], scene="bench")
+        time.sleep(0.3)
+        querier = zwire.session.declare_querier("bench/echo", timeout=5)
+
+        def zecho_once() -> None:
+            for reply in querier.get(payload=payload):
+                reply.ok.payload.to_bytes()
+
+        t_zecho = timed(zecho_once, n)
+        querier.undeclare()
+        zwire.close()
+        http = httpx.Client(base_url=f"http://127.0.0.1:{hport}", trust_env=False)
+        t_hecho = timed(lambda: http.post("/echo", content=payload).content, n)
+        http.close()
+    finally:
+        zecho.terminate()
+        hecho.terminate()
+
+    with EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]) as srv:
+        z = ZenohWire([srv.zenoh_endpoint])
+        z.call("start", {})
+        t_zstep = timed(lambda: z.call("step", {"n": 1}), n)
+        z.call("stop", {})
+        wall = time.perf_counter()
+        z.call("start", {})
+        for _ in range(n):
+            z.call("step", {"n": 1})
+        realtime = n * 0.01 / (time.perf_counter() - wall)
+        z.call("release_control", {})
+        z.close()
+        h = httpx.Client(base_url=srv.http_url, trust_env=False,
+                         headers={"content-type": "application/json"})
+        h.post("/v1/start", content=b"{}")
+        t_hstep = timed(lambda: h.post("/v1/step", content=b'{"n":1}').content, n)
+        h.close()
+
+    med = {k: statistics.median(v) * 1e6 for k, v in {
+        "local": t_local, "zecho": t_zecho, "hecho": t_hecho, "zstep": t_zstep,
+        "hstep": t_hstep}.items()}
+    z_ratio = med["zstep"] / (med["zecho"] + med["local"])
+    h_ratio = med["hstep"] / (med["hecho"] + med["local"])
+    rows = [
+        ("in-process step (full command path)", f"{med['local']:.0f} us", ""),
+        (f"raw zenoh echo ({size} B)", f"{med['zecho']:.0f} us", "floor"),
+        (f"raw FastAPI echo ({size} B)", f"{med['hecho']:.0f} us", "floor"),
+        ("zenoh step round trip", f"{med['zstep']:.0f} us", ""),
+        ("HTTP step round trip", f"{med['hstep']:.0f} us", ""),
+        ("zenoh step / (zenoh echo + in-process)", f"{z_ratio:.2f} x", "<= 1.3 x"),
+        ("HTTP step / (FastAPI echo + in-process)", f"{h_ratio:.2f} x", "<= 1.3 x"),
+        ("catch_6dof over zenoh, 100 Hz, no camera", f"{realtime:.1f} x real time", ">= 25 x"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    print(f"| {'figure':<{width}} | measured | target |")
+    print(f"|{'-' * (width + 2)}|----------|--------|")
+    for name, value, target in rows:
+        print(f"| {name:<{width}} | {value} | {target} |")
+    print(f"\nmedians of {n} calls each; payload {size} bytes")
+
+
+if __name__ == "__main__":
+    main()
