@@ -44,20 +44,20 @@ reports every object it sees: the ball is valid in the hand too.
 
 Sample (one dict per frame, world frame, JSON-ready):
 
-================= =============== ====== ==============================================
-key               type            unit   meaning
-================= =============== ====== ==============================================
-``time``          float           s      capture time on the simulation clock
-``step``          int             1      control step the frame was captured in
-``frame``         int             1      camera tick index k (tick at k / rate_hz)
-``available_step`` int            1      control step at whose end it was reported
-``hand``          [x, y, z]|null  m      measured grip point
-``hand_velocity`` [vx,vy,vz]|null m/s    fitted hand velocity
-``hand_valid``    bool                   the hand was seen
-``ball``          [x, y, z]|null  m      measured ball centre
-``ball_velocity`` [vx,vy,vz]|null m/s    fitted ball velocity
-``ball_valid``    bool                   the ball was seen
-================= =============== ====== ==============================================
+================== ================= ==== =========================================
+key                type              unit meaning
+================== ================= ==== =========================================
+``time``           float             s    capture time on the simulation clock
+``step``           int               1    control step the frame was captured in
+``frame``          int               1    camera tick index k (tick at k / rate_hz)
+``available_step`` int               1    control step at whose end it was reported
+``hand``           [x, y, z] | null  m    measured grip point
+``hand_velocity``  [vx,vy,vz] | null m/s  fitted hand velocity
+``hand_valid``     bool                   the hand was seen
+``ball``           [x, y, z] | null  m    measured ball centre
+``ball_velocity``  [vx,vy,vz] | null m/s  fitted ball velocity
+``ball_valid``     bool                   the ball was seen
+================== ================= ==== =========================================
 
 Randomness: one generator seeded by ``SeedSequence((seed, 1))`` per tracker; the same seed
 and commands give the same samples bit for bit.
