@@ -2,7 +2,8 @@
 
 Kept apart from ``tracker.py`` so a scene can be validated without importing the renderer.
 Defaults follow a Kinect-v1-like depth camera (57 x 43 deg field of view, 0.4 to 8 m) run at
-160 x 120 and 30 Hz, standing beside the robot and looking at the thrower.
+160 x 120 and 30 Hz, 4 m to the side of the throw so the thrower and the catch zone are both
+in view.
 """
 
 from __future__ import annotations
@@ -50,8 +51,8 @@ class CameraConfig(BaseModel):
     far: float = Field(8.0, gt=0, le=100, description="m")
     rate_hz: float = Field(30.0, gt=0, le=1000, description="frames per second")
     latency: float = Field(0.0, ge=0, le=1, description="delay before a sample is reported, s")
-    position: Vec3 = Field([-0.4, -0.6, 1.5], description="optical centre, world, m")
-    target: Vec3 = Field([3.5, 0.0, 1.3], description="a point on the optical axis, world, m")
+    position: Vec3 = Field([2.0, -4.0, 1.5], description="optical centre, world, m")
+    target: Vec3 = Field([2.0, 0.0, 1.3], description="a point on the optical axis, world, m")
     up: Vec3 = [0.0, 0.0, 1.0]
     velocity_window: int = Field(
         5, ge=2, le=50, description="samples in the causal line fit giving velocities"

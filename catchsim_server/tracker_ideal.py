@@ -45,10 +45,10 @@ FloatArray = NDArray[np.float64]
 NoiseMode = Literal["snr", "depth", "none"]
 VelocityMode = Literal["noisy_truth", "fit"]
 
-DEFAULT_CAMERA_POSITION = (-0.4, -0.6, 1.5)
-"""m, world: beside the robot, as the scene's default camera."""
-DEFAULT_CAMERA_TARGET = (3.5, 0.0, 1.4)
-"""m, world: the thrower's release region."""
+DEFAULT_CAMERA_POSITION = (2.0, -4.0, 1.5)
+"""m, world: 4 m to the side of the throw, as the scene's default camera."""
+DEFAULT_CAMERA_TARGET = (2.0, 0.0, 1.3)
+"""m, world: midway between the thrower and the robot."""
 
 
 @dataclass(frozen=True, eq=False)

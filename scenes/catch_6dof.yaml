@@ -48,7 +48,7 @@ camera:
   near: 0.4
   far: 8.0
   rate_hz: 30.0
-  position: [-0.4, -0.6, 1.5]
-  target: [3.5, 0.0, 1.3]
+  position: [2.0, -4.0, 1.5]     # side view: thrower and catch zone both in the frame
+  target: [2.0, 0.0, 1.3]
 privileges:
   allow_ground_truth: true

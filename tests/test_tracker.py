@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 import pybullet as pb
 import pytest
 
@@ -70,7 +71,7 @@ def test_wall_at_three_metres_deprojects_onto_its_plane() -> None:
     rotation = np.stack([np.cross([0.0, 0.0, 1.0], camera.axis), [0, 0, 1.0], camera.axis], 1)
     rotation[:, 1] = np.cross(camera.axis, rotation[:, 0])
     rotation /= np.linalg.norm(rotation, axis=0)
-    quat = _quat_from_matrix(rotation)
+    quat = Rotation.from_matrix(rotation).as_quat().tolist()
     visual = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[1.0, 1.0, 0.01], physicsClientId=cid)
     wall = pb.createMultiBody(0.0, -1, visual, centre.tolist(), quat, physicsClientId=cid)
     frame = renderer.render()
@@ -81,14 +82,6 @@ def test_wall_at_three_metres_deprojects_onto_its_plane() -> None:
     distance = (points - front) @ camera.axis
     assert np.max(np.abs(distance)) < 0.01
     service.close()
-
-
-def _quat_from_matrix(m: np.ndarray) -> list[float]:
-    w = np.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2.0
-    x = np.copysign(np.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2.0, m[2, 1] - m[1, 2])
-    y = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2.0, m[0, 2] - m[2, 0])
-    z = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2.0, m[1, 0] - m[0, 1])
-    return [float(x), float(y), float(z), float(w)]
 
 
 def test_floor_pixels_deproject_to_the_floor() -> None:
