@@ -44,7 +44,7 @@ class Empty(Request):
 class ObjectInfo(BaseModel):
     name: str
     handle: int
-    type: Literal["body", "joint", "link"]
+    type: Literal["body", "joint", "link", "camera"]
 
 
 class Status(Response):

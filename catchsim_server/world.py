@@ -24,10 +24,11 @@ from typing import Literal
 import numpy as np
 import pybullet as pb
 import pybullet_data
+from scipy.spatial.transform import Rotation
 
 from catchsim_server.scene import Scene
 
-ObjectType = Literal["body", "joint", "link"]
+ObjectType = Literal["body", "joint", "link", "camera"]
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,11 @@ class World:
         self._build_robot()
         self._build_ball()
         self._build_hand()
+        if scene.camera.enabled:
+            self._add(scene.camera.name, "camera", -1)
+            self._camera_pose = _look_at_pose(
+                scene.camera.position, scene.camera.target, scene.camera.up
+            )
 
     def _build_robot(self) -> None:
         cid = self._cid
@@ -307,6 +313,8 @@ class World:
         """World position (m) and orientation quaternion (x, y, z, w) of any object."""
         obj = self._by_handle[handle]
         cid = self._cid
+        if obj.type == "camera":
+            return self._camera_pose[0].copy(), self._camera_pose[1].copy()
         if obj.type == "body":
             pos, orn = pb.getBasePositionAndOrientation(obj.body, physicsClientId=cid)
         else:
@@ -320,6 +328,8 @@ class World:
         """World linear (m/s) and angular (rad/s) velocity at the current step instant."""
         obj = self._by_handle[handle]
         cid = self._cid
+        if obj.type == "camera":
+            return np.zeros(3), np.zeros(3)
         if obj.type == "body":
             lin, ang = pb.getBaseVelocity(obj.body, physicsClientId=cid)
             lin = np.array(lin)
@@ -367,3 +377,15 @@ class World:
             return pos
         rot = np.array(pb.getMatrixFromQuaternion(orn.tolist())).reshape(3, 3)
         return pos + rot @ np.array(offset)
+
+
+def _look_at_pose(position, target, up) -> tuple[np.ndarray, np.ndarray]:
+    """Camera pose with the optical axis along +z, x right and y down (OpenCV's frame)."""
+    eye = np.asarray(position, dtype=float)
+    forward = np.asarray(target, dtype=float) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(up, dtype=float))
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    rotation = np.stack([right, down, forward], axis=1)
+    return eye, Rotation.from_matrix(rotation).as_quat()

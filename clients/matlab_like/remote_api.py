@@ -435,3 +435,57 @@ def simxSetIntegerSignal(
 ) -> int:
     rc, _ = _blocking(clientID, "set_signal", name=signalName, value=int(signalValue))
     return rc
+
+
+# vision sensors -------------------------------------------------------------------------------
+def _camera_image(clientID: int, sensorHandle: int, depth: bool) -> tuple[int, dict | None]:
+    conn = _conn(clientID)
+    if conn is None:
+        return simx_return_initialize_error_flag, None
+    cameras = {
+        o["handle"]: o["name"] for o in conn.client.info()["objects"] if o["type"] == "camera"
+    }
+    if sensorHandle not in cameras:
+        return simx_return_remote_error_flag, None
+    return _blocking(clientID, "get_camera_image", name=cameras[sensorHandle], depth=depth)
+
+
+def simxGetVisionSensorImage2(
+    clientID: int, sensorHandle: int, options: int, operationMode: int
+) -> tuple[int, list[int] | None, np.ndarray | None]:
+    """Colour image of a camera: ``(rc, [width, height], image)``.
+
+    ``image`` is ``ndarray (height, width, 3) uint8``, top row first (V-REP's buffer is
+    bottom row first); ``options & 1`` gives a greyscale ``(height, width)`` image.
+    """
+    import base64
+
+    import cv2
+
+    rc, reply = _camera_image(clientID, sensorHandle, depth=False)
+    if reply is None:
+        return rc, None, None
+    png = np.frombuffer(base64.b64decode(reply["rgb"]), dtype=np.uint8)
+    bgr = cv2.imdecode(png, cv2.IMREAD_COLOR)
+    image = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY if options & 1 else cv2.COLOR_BGR2RGB)
+    return rc, [reply["width"], reply["height"]], image
+
+
+def simxGetVisionSensorDepthBuffer2(
+    clientID: int, sensorHandle: int, operationMode: int
+) -> tuple[int, list[int] | None, np.ndarray | None]:
+    """Depth of a camera as V-REP gives it: ``(rc, [width, height], buffer)``.
+
+    ``buffer`` is ``ndarray (height, width) float32`` in [0, 1], linear between the near
+    (0) and far (1) clipping planes: metres = near + buffer * (far - near). Top row first.
+    """
+    import base64
+
+    rc, reply = _camera_image(clientID, sensorHandle, depth=True)
+    if reply is None:
+        return rc, None, None
+    h, w = reply["height"], reply["width"]
+    metres = np.frombuffer(base64.b64decode(reply["depth"]), dtype="<f4").reshape(h, w)
+    near, far = reply["near"], reply["far"]
+    buffer = np.clip((metres - near) / (far - near), 0.0, 1.0).astype(np.float32)
+    return rc, [w, h], buffer
