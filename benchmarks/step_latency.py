@@ -26,9 +26,9 @@ import time
 from pathlib import Path
 
 import httpx
-
 from catchsim_client.embedded import EmbeddedServer, free_port
 from catchsim_client.wire import ZenohWire
+
 from catchsim_server.registry import CallMeta, prepare
 from catchsim_server.scene import load_scene
 from catchsim_server.service import Service

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 import pybullet as pb
 import pytest
+from scipy.spatial.transform import Rotation
 
 from catchsim_server.scene import Scene, load_scene
 from catchsim_server.service import Service
