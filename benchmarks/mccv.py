@@ -32,7 +32,7 @@ def subset_data(
     parts: dict[str, list[np.ndarray]] = {"X_train": [], "T_train": [], "X_val": [], "T_val": []}
     for _ in range(networks):
         p = rng.permutation(len(Xf))
-        tr, va = p[:750], p[750:]
+        tr, va = np.split(p, [int(0.75 * len(p))])
         xs, ys = MinMax.fit(Xf[tr]), MinMax.fit(Y[tr, :3])
         parts["X_train"].append(xs.transform(Xf[tr]))
         parts["T_train"].append(ys.transform(Y[tr, :3]))
@@ -56,6 +56,7 @@ def speedup(
         np.random.default_rng(5), np.full(networks, neurons), np.full(networks, 3), 120
     )
     options = {"max_iter": iters, "patience": iters + 1}
+    train(init, data, max_iter=2)
     start = time.perf_counter()
     batched = train(init, data, **options)
     t_batched = time.perf_counter() - start
@@ -83,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small smoke run")
     parser.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument(
+        "--workers", type=int, default=2, help="sweep processes (threads split between them)"
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
 
@@ -95,7 +99,16 @@ def main(argv: list[str] | None = None) -> int:
         "folds": 5 if args.quick else 50,
         "max_iter": 300 if args.quick else 5000,
     }
-    result = run_mccv(X_cv, Y_cv, X_test, Y_test, archetype="two", threads=args.threads, **sweep)
+    result = run_mccv(
+        X_cv,
+        Y_cv,
+        X_test,
+        Y_test,
+        archetype="two",
+        workers=args.workers,
+        threads=max(1, args.threads // args.workers),
+        **sweep,
+    )
     layouts = len(result.neurons)
 
     sub_nets, sub_iters = (8, 50) if args.quick else (40, 200)
@@ -148,7 +161,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'figure':<{width}}  {'measured':<{value_width}}  target")
     for name, value, target in rows:
         print(f"{name:<{width}}  {value:<{value_width}}  {target}")
-    print(f"threads {args.threads}, torch {torch.__version__}, python {sys.version.split()[0]}")
+    print(
+        f"threads {args.threads}, sweep workers {args.workers}, "
+        f"torch {torch.__version__}, python {sys.version.split()[0]}"
+    )
     return 0
 
 

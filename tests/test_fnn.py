@@ -6,7 +6,8 @@ import torch
 from catchsim_client.predictors.fnn import ARCHETYPES, MinMax, NumpyFNN, flatten_inputs
 from catchsim_client.predictors.mccv import release_errors, run_mccv
 from catchsim_client.predictors.model_io import load_model, save_model
-from catchsim_client.predictors.training import BatchedMLP, nguyen_widrow, train
+from catchsim_client.predictors.scg import BatchedSCG
+from catchsim_client.predictors.training import BatchedMLP, MLPLine, nguyen_widrow, train
 
 
 def test_minmax_maps_training_range_to_unit_interval():
@@ -134,3 +135,28 @@ def test_release_errors_are_mean_euclidean():
 def test_numpy_fnn_needs_all_outputs():
     with pytest.raises(ValueError):
         NumpyFNN([])
+
+
+def test_line_search_shortcut_matches_full_evaluations():
+    x, y = _regression(60, 9)
+    xv, yv = _regression(20, 10)
+    data = {
+        "X_train": torch.stack([x, x]),
+        "T_train": torch.stack([y, y[:, [1, 0]]]),
+        "X_val": torch.stack([xv, xv]),
+        "T_val": torch.stack([yv, yv[:, [1, 0]]]),
+        "mask": torch.tensor([[1.0, 1.0], [1.0, 0.0]], dtype=torch.float64),
+    }
+    weights = _weights([4, 3], [2, 1], seed=11)
+    full, fast = BatchedMLP(weights, torch.float64), BatchedMLP(weights, torch.float64)
+    opt_full, opt_fast = BatchedSCG(full.params), BatchedSCG(fast.params)
+    line = MLPLine(fast, data, refresh=7)
+    # Finite-difference curvature amplifies rounding, so compare a short run loosely;
+    # a wrong shortcut would differ at the first digit.
+    for _ in range(15):
+        opt_full.step(lambda: full.loss_and_grad(data["X_train"], data["T_train"], data["mask"]))
+        opt_fast.step_line(line)
+    for a, b in zip(full.params, fast.params, strict=True):
+        torch.testing.assert_close(a.detach(), b.detach(), rtol=1e-5, atol=1e-7)
+    val = fast.mse(data["X_val"], data["T_val"], data["mask"])
+    torch.testing.assert_close(line.val, val, rtol=1e-9, atol=1e-12)

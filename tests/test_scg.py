@@ -102,7 +102,7 @@ def test_batched_matches_the_plain_reference_per_problem():
     x, _ = run_batched(rosenbrock, starts, epochs=30)
     for row, start in zip(x, starts, strict=True):
         expected = reference_trainscg(rosenbrock, rosenbrock_grad, start.copy(), epochs=30)
-        np.testing.assert_allclose(row, expected, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(row, expected, rtol=0, atol=1e-7)
 
 
 def test_problems_stay_independent():

@@ -11,6 +11,7 @@ tensor operations. The iteration follows ``trainscg.m`` line by line; the mappin
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from typing import Protocol
 
 import torch
 from torch import Tensor
@@ -18,6 +19,65 @@ from torch.optim import Optimizer
 
 Closure = Callable[[], Tensor]
 """Sets ``p.grad`` of every parameter and returns the per-problem losses, shape (B,)."""
+
+
+def _dot(a: list[Tensor], b: list[Tensor]) -> Tensor:
+    """Per-problem inner product, shape (B,)."""
+    return sum((x * y).flatten(1).sum(1) for x, y in zip(a, b, strict=True))
+
+
+def _bcast(s: Tensor, like: Tensor) -> Tensor:
+    return s.view(-1, *([1] * (like.dim() - 1)))
+
+
+class Line(Protocol):
+    """The loss of B problems along their search directions ``w + t d``.
+
+    ``step`` is per problem, shape (B,). SCG only ever needs the loss and gradient at one
+    step, the directional derivative at another, and to move; a problem that can evaluate
+    along a fixed direction cheaply (see :class:`.training.MLPLine`) implements this.
+    """
+
+    def set_direction(self, direction: list[Tensor]) -> None:
+        """New search directions d (same shapes as the parameters)."""
+
+    def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
+        """Losses (B,) and gradients at ``w + step d`` (at ``w`` for None)."""
+
+    def slope(self, step: Tensor) -> Tensor:
+        """``d . grad E(w + step d)``, shape (B,)."""
+
+    def move(self, step: Tensor, accept: Tensor) -> None:
+        """Set ``w <- w + step d`` where ``accept`` (B,) and keep ``w`` elsewhere; ``step``
+        is the one last passed to :meth:`evaluate`."""
+
+
+class ClosureLine:
+    """:class:`Line` over parameters and a closure: every evaluation is a full gradient."""
+
+    def __init__(self, params: list[Tensor], closure: Closure) -> None:
+        self.params, self.closure = params, closure
+        self.base = [p.detach().clone() for p in params]
+        self.direction: list[Tensor] = []
+
+    def set_direction(self, direction: list[Tensor]) -> None:
+        self.direction = direction
+
+    def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
+        if step is not None:
+            for p, w, d in zip(self.params, self.base, self.direction, strict=True):
+                p.copy_(w + _bcast(step, d) * d)
+        with torch.enable_grad():
+            loss = self.closure()
+        return loss.detach(), [p.grad.detach().clone() for p in self.params]
+
+    def slope(self, step: Tensor) -> Tensor:
+        return _dot(self.direction, self.evaluate(step)[1])
+
+    def move(self, step: Tensor, accept: Tensor) -> None:
+        for p, w, d in zip(self.params, self.base, self.direction, strict=True):
+            p.copy_(torch.where(_bcast(accept, w), w + _bcast(step, d) * d, w))
+        self.base = [p.detach().clone() for p in self.params]
 
 
 class BatchedSCG(Optimizer):
@@ -71,26 +131,11 @@ class BatchedSCG(Optimizer):
     def params(self) -> list[Tensor]:
         return self.param_groups[0]["params"]
 
-    def _dot(self, a: list[Tensor], b: list[Tensor]) -> Tensor:
-        """Per-problem inner product, shape (B,)."""
-        return sum((x * y).flatten(1).sum(1) for x, y in zip(a, b, strict=True))
-
-    def _bcast(self, s: Tensor, like: Tensor) -> Tensor:
-        return s.view(-1, *([1] * (like.dim() - 1)))
-
-    def _evaluate(self, closure: Closure) -> tuple[Tensor, list[Tensor]]:
-        with torch.enable_grad():
-            loss = closure()
-        return loss.detach(), [p.grad.detach().clone() for p in self.params]
-
-    def _set(self, base: list[Tensor], direction: list[Tensor], step: Tensor) -> None:
-        for p, w, d in zip(self.params, base, direction, strict=True):
-            p.copy_(w + self._bcast(step, d) * d)
-
-    def _initialise(self, closure: Closure) -> None:
-        self.perf, self.grad = self._evaluate(closure)
+    def _initialise(self, line: Line) -> None:
+        self.perf, self.grad = line.evaluate(None)
         self.direction = [-g for g in self.grad]
-        self.nrmsqr = self._dot(self.direction, self.direction)
+        line.set_direction(self.direction)
+        self.nrmsqr = _dot(self.direction, self.direction)
         dtype = self.perf.dtype
         self.success = torch.ones(self.batch_size, dtype=torch.bool)
         self.lambdab = torch.zeros(self.batch_size, dtype=dtype)
@@ -99,17 +144,24 @@ class BatchedSCG(Optimizer):
 
     def gradient_norm(self) -> Tensor:
         """Norm of each problem's gradient at its current parameters, shape (B,)."""
-        return self._dot(self.grad, self.grad).sqrt()
+        return _dot(self.grad, self.grad).sqrt()
 
     @torch.no_grad()
     def step(self, closure: Closure) -> Tensor:  # type: ignore[override]
         """One ``trainscg`` epoch on every problem; returns the losses (B,) after it."""
+        line = ClosureLine(self.params, closure)
+        line.set_direction(self.direction)
+        return self.step_line(line)
+
+    @torch.no_grad()
+    def step_line(self, line: Line) -> Tensor:
+        """One epoch through a :class:`Line`, for problems that evaluate along d cheaply."""
         if self.perf is None:
-            self._initialise(closure)
+            self._initialise(line)
         sigma = self.defaults["sigma"]
         live = ~self.frozen
-        w = [p.detach().clone() for p in self.params]
         d, g, nrmsqr = self.direction, self.grad, self.nrmsqr
+        slope_here = _dot(d, g)
 
         # Second-order information only where the last step succeeded; elsewhere the
         # previous delta is rescaled below, exactly as trainscg does.
@@ -118,9 +170,7 @@ class BatchedSCG(Optimizer):
         if bool(need.any()):
             sigmak = torch.where(need, sigma / nrmsqr.sqrt(), torch.zeros_like(nrmsqr))
             sigmak = torch.nan_to_num(sigmak, nan=0.0, posinf=0.0)
-            self._set(w, d, sigmak)
-            _, g_sigma = self._evaluate(closure)
-            curvature = self._dot(d, [a - b for a, b in zip(g_sigma, g, strict=True)]) / sigmak
+            curvature = (line.slope(sigmak) - slope_here) / sigmak
             deltak = torch.where(need, curvature, deltak)
 
         lambdak, lambdab = self.lambdak.clone(), self.lambdab.clone()
@@ -130,33 +180,33 @@ class BatchedSCG(Optimizer):
         deltak = torch.where(indefinite, -deltak + lambdak * nrmsqr, deltak)
         lambdak = torch.where(indefinite, lambdab, lambdak)
 
-        muk = -self._dot(d, g)
+        muk = -slope_here
         alphak = torch.where(live, muk / deltak, torch.zeros_like(muk))
         alphak = torch.nan_to_num(alphak, nan=0.0, posinf=0.0, neginf=0.0)
-        self._set(w, d, alphak)
-        perf_new, g_new = self._evaluate(closure)
+        perf_new, g_new = line.evaluate(alphak)
         difk = 2 * deltak * (self.perf - perf_new) / muk**2
 
         accept = (difk >= 0) & live
+        line.move(alphak, accept)
         restart = (self.epoch % self.restart_every) == 0
-        betak = (self._dot(g_new, g_new) - self._dot(g_new, g)) / muk
+        betak = (_dot(g_new, g_new) - _dot(g_new, g)) / muk
         d_new = [
-            torch.where(self._bcast(restart, gn), -gn, -gn + self._bcast(betak, dd) * dd)
+            torch.where(_bcast(restart, gn), -gn, -gn + _bcast(betak, dd) * dd)
             for gn, dd in zip(g_new, d, strict=True)
         ]
-        nrmsqr_new = torch.where(accept, self._dot(d_new, d_new), nrmsqr)
+        nrmsqr_new = torch.where(accept, _dot(d_new, d_new), nrmsqr)
         lambdak = torch.where(accept & (difk >= 0.75), 0.25 * lambdak, lambdak)
         lambdab = torch.where(accept, torch.zeros_like(lambdab), lambdak)
         grow = (difk < 0.25) & (nrmsqr_new != 0)
         lambdak = torch.where(grow, lambdak + deltak * (1 - difk) / nrmsqr_new, lambdak)
 
         def keep(new: Tensor, old: Tensor) -> Tensor:
-            return torch.where(self._bcast(accept, old), new, old)
+            return torch.where(_bcast(accept, old), new, old)
 
-        for p, w_old in zip(self.params, w, strict=True):
-            p.copy_(keep(p, w_old))
         self.grad = [keep(a, b) for a, b in zip(g_new, g, strict=True)]
         self.direction = [keep(a, b) for a, b in zip(d_new, d, strict=True)]
+        if bool(accept.any()):
+            line.set_direction(self.direction)
         self.nrmsqr = nrmsqr_new
         self.perf = torch.where(accept, perf_new, self.perf)
         self.success = torch.where(live, accept, self.success)

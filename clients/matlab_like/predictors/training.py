@@ -114,6 +114,107 @@ class BatchedMLP:
         return loss
 
 
+class MLPLine:
+    """:class:`.scg.Line` of a :class:`BatchedMLP` that evaluates along d without GEMMs.
+
+    The hidden pre-activations are affine in the step: with ``P = X W1^T + b1`` at the
+    current weights and ``Q = X D1^T + db1`` for the direction, the pre-activations at
+    ``w + t d`` are ``P + t Q``. One GEMM per new direction (Q) and one per accepted step
+    (the input-weight gradient) replace the two forward and two weight-gradient GEMMs of
+    evaluating SCG's two trial points from scratch; the validation split rides along the
+    same way, so its error after each step costs no GEMM either. ``P`` follows accepted
+    steps by ``P += t Q`` and is recomputed exactly every ``refresh`` steps, bounding the
+    rounding drift. The values are the same as full evaluations up to rounding.
+    """
+
+    def __init__(self, model: BatchedMLP, data: dict[str, Tensor], refresh: int = 50) -> None:
+        self.model, self.data, self.refresh = model, data, refresh
+        self.moves = 0
+        self.direction: list[Tensor] = []
+        self._exact()
+
+    def _exact(self) -> None:
+        W1, b1 = (p.detach() for p in self.model.params[:2])
+        self.P = torch.baddbmm(b1.unsqueeze(1), self.data["X_train"], W1.transpose(1, 2))
+        self.Pv = torch.baddbmm(b1.unsqueeze(1), self.data["X_val"], W1.transpose(1, 2))
+        self.val = self._outputs_loss(self.Pv, self.data["T_val"], 0.0)[0]
+
+    def _outputs_loss(self, A: Tensor, T: Tensor, step: Tensor | float) -> tuple[Tensor, ...]:
+        """Loss (B,), hidden Z, output error gradient dY and W2 at pre-activations A."""
+        _, _, W2, b2 = (p.detach() for p in self.model.params)
+        if self.direction:
+            t = step.view(-1, 1, 1) if torch.is_tensor(step) else step
+            W2 = W2 + t * self.direction[2]
+            b2 = b2 + (t[:, :, 0] if torch.is_tensor(step) else t) * self.direction[3]
+        Z = torch.tanh(A)
+        mask = self.data["mask"]
+        scale = 1.0 / (A.shape[1] * mask.sum(1))
+        err = (torch.baddbmm(b2.unsqueeze(1), Z, W2.transpose(1, 2)) - T).mul_(mask.unsqueeze(1))
+        loss = err.square().sum((1, 2)) * scale
+        return loss, Z, err.mul_((2.0 * scale).view(-1, 1, 1)), W2
+
+    def set_direction(self, direction: list[Tensor]) -> None:
+        self.direction = direction
+        D1, db1 = direction[0], direction[1].unsqueeze(1)
+        self.Q = torch.baddbmm(db1, self.data["X_train"], D1.transpose(1, 2))
+        self.Qv = torch.baddbmm(db1, self.data["X_val"], D1.transpose(1, 2))
+
+    def _at(self, step: Tensor | None) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        if step is None:
+            A, t = self.P, 0.0
+        else:
+            A, t = torch.addcmul(self.P, step.view(-1, 1, 1), self.Q), step
+        loss, Z, dY, W2 = self._outputs_loss(A, self.data["T_train"], t)
+        dA = torch.bmm(dY, W2).mul_(Z.square().neg_().add_(1.0))
+        return loss, Z, dY, dA, A
+
+    def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
+        loss, Z, dY, dA, A = self._at(step)
+        grads = [
+            torch.bmm(dA.transpose(1, 2), self.data["X_train"]),
+            dA.sum(1),
+            torch.bmm(dY.transpose(1, 2), Z),
+            dY.sum(1),
+        ]
+        if step is not None:
+            self._pending = (step, A)
+        return loss, grads
+
+    def slope(self, step: Tensor) -> Tensor:
+        _, Z, dY, dA, _ = self._at(step)
+        _, _, dW2, db2 = self.direction
+        return (
+            (dA * self.Q).sum((1, 2))
+            + (torch.bmm(dY.transpose(1, 2), Z) * dW2).sum((1, 2))
+            + (dY.sum(1) * db2).sum(1)
+        )
+
+    def move(self, step: Tensor, accept: Tensor) -> None:
+        pending_step, A = self._pending
+        if pending_step is not step:
+            raise ValueError("move() must follow evaluate() with the same step")
+        # The validation error at the trial point needs the output weights before the move.
+        Av = torch.addcmul(self.Pv, step.view(-1, 1, 1), self.Qv)
+        val = self._outputs_loss(Av, self.data["T_val"], step)[0]
+        t = torch.where(accept, step, torch.zeros_like(step))
+        for p, d in zip(self.model.params, self.direction, strict=True):
+            p.data.add_(t.view(-1, *([1] * (d.dim() - 1))) * d)
+        self.moves += 1
+        if self.moves % self.refresh == 0:
+            self._exact()
+            return
+        keep = accept.view(-1, 1, 1)
+        self.P = torch.where(keep, A, self.P)
+        self.Pv = torch.where(keep, Av, self.Pv)
+        self.val = torch.where(accept, val, self.val)
+
+    def select(self, index: Tensor, data: dict[str, Tensor]) -> None:
+        self.data = data
+        for name in ("P", "Pv", "Q", "Qv", "val"):
+            setattr(self, name, getattr(self, name)[index])
+        self.direction = [d[index] for d in self.direction]
+
+
 @dataclass
 class TrainResult:
     """Outcome of :func:`train`, one entry per network.
@@ -205,6 +306,7 @@ def train(
     opt = _make_optimizer(optimizer, model, data["n_params"], lr)
     compact_below = 0.0 if optimizer == "lbfgs" else compact_below
     live = data
+    line = MLPLine(model, live) if optimizer == "scg" else None
     ids = torch.arange(B)
 
     best = {k: v.copy() for k, v in weights.items()}
@@ -244,10 +346,13 @@ def train(
             else:
                 _select_adam_state(opt, keep)
             live = {k: v[keep] for k, v in live.items()}
+            if line is not None:
+                line.select(keep, live)
             ids, val_fail, running = ids[keep], val_fail[keep], running[keep]
-        if isinstance(opt, BatchedSCG):
+        if line is not None:
             opt.frozen = ~running
-            train_loss = opt.step(closure)
+            train_loss = opt.step_line(line)
+            val = line.val
         elif optimizer == "lbfgs":
             opt.step(scalar_closure)
             train_loss = model.mse(live["X_train"], live["T_train"], live["mask"])
@@ -255,7 +360,8 @@ def train(
             opt.zero_grad()
             train_loss = closure()
             opt.step()
-        val = model.mse(live["X_val"], live["T_val"], live["mask"])
+        if line is None:
+            val = model.mse(live["X_val"], live["T_val"], live["mask"])
         improved = (val < torch.from_numpy(best_val[ids.numpy()]).to(val.dtype)) & running
         worse = (val > torch.from_numpy(best_val[ids.numpy()]).to(val.dtype)) & running
         val_fail = torch.where(improved, 0, val_fail + worse.long())
