@@ -26,9 +26,9 @@ import time
 from pathlib import Path
 
 import httpx
+
 from catchsim_client.embedded import EmbeddedServer, free_port
 from catchsim_client.wire import ZenohWire
-
 from catchsim_server.registry import CallMeta, prepare
 from catchsim_server.scene import load_scene
 from catchsim_server.service import Service
@@ -47,81 +47,90 @@ def timed(fn, n: int, warmup: int = 200) -> list[float]:
     return out
 
 
-def in_process(n: int) -> tuple[list[float], int]:
-    scene = load_scene("catch_6dof")
-    scene = scene.model_copy(update={"camera": scene.camera.model_copy(update={"enabled": False})})
-    service = Service(scene)
-    service.state = "running"
-    raw = b'{"n":1}'
-
-    def once() -> bytes:
-        return service.run_json(prepare("step", raw, CallMeta(), None))[1]
-
-    size = len(once())
-    times = timed(once, n)
-    service.close()
-    return times, size
-
-
 def start_echo(kind: str, where: str) -> subprocess.Popen[str]:
-    proc = subprocess.Popen([sys.executable, str(HERE / "echo_servers.py"), kind, where],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(HERE / "echo_servers.py"), kind, where],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert proc.stdout.readline().startswith("echo ready")
     return proc
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--steps", type=int, default=2000, help="calls per figure")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=10,
+        help="interleaved rounds, so machine load hits every figure alike",
+    )
     args = parser.parse_args()
-    n = args.steps
+    per_round = max(1, args.steps // args.rounds)
 
-    t_local, size = in_process(n)
+    scene = load_scene("catch_6dof")
+    scene = scene.model_copy(update={"camera": scene.camera.model_copy(update={"enabled": False})})
+    local = Service(scene)
+    local.state = "running"
+    raw_step = b'{"n":1}'
+
+    def local_once() -> bytes:
+        return local.run_json(prepare("step", raw_step, CallMeta(), None))[1]
+
+    size = len(local_once())
     payload = json.dumps({"pad": "x" * (size - 11)}).encode()
 
     zport, hport = free_port(), free_port()
     zecho = start_echo("zenoh", f"tcp/127.0.0.1:{zport}")
     hecho = start_echo("http", f"127.0.0.1:{hport}")
+    srv = EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]).start()
     try:
-        zwire = ZenohWire([f"tcp/127.0.0.1:{zport}"], scene="bench")
+        echo_wire = ZenohWire([f"tcp/127.0.0.1:{zport}"], scene="bench")
         time.sleep(0.3)
-        querier = zwire.session.declare_querier("bench/echo", timeout=5)
+        querier = echo_wire.session.declare_querier("bench/echo", timeout=5)
 
         def zecho_once() -> None:
             for reply in querier.get(payload=payload):
                 reply.ok.payload.to_bytes()
 
-        t_zecho = timed(zecho_once, n)
+        echo_http = httpx.Client(base_url=f"http://127.0.0.1:{hport}", trust_env=False)
+        z = ZenohWire([srv.zenoh_endpoint], client_id="bench")
+        z.call("start", {})
+        h = httpx.Client(
+            base_url=srv.http_url,
+            trust_env=False,
+            headers={"content-type": "application/json", "x-catchsim-client": "bench"},
+        )
+        figures = {
+            "local": local_once,
+            "zecho": zecho_once,
+            "hecho": lambda: echo_http.post("/echo", content=payload).content,
+            "zstep": lambda: z.call("step", {"n": 1}),
+            "hstep": lambda: h.post("/v1/step", content=raw_step).content,
+        }
+        times: dict[str, list[float]] = {k: [] for k in figures}
+        for fn in figures.values():
+            timed(fn, 0, warmup=200)
+        for _ in range(args.rounds):
+            for key, fn in figures.items():
+                times[key] += timed(fn, per_round, warmup=10)
+        z.call("stop", {})
+        z.call("start", {})
+        wall = time.perf_counter()
+        for _ in range(args.steps):
+            z.call("step", {"n": 1})
+        realtime = args.steps * 0.01 / (time.perf_counter() - wall)
         querier.undeclare()
-        zwire.close()
-        http = httpx.Client(base_url=f"http://127.0.0.1:{hport}", trust_env=False)
-        t_hecho = timed(lambda: http.post("/echo", content=payload).content, n)
-        http.close()
+        for closable in (echo_wire, echo_http, z, h):
+            closable.close()
     finally:
         zecho.terminate()
         hecho.terminate()
+        srv.stop()
+        local.close()
 
-    with EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]) as srv:
-        z = ZenohWire([srv.zenoh_endpoint])
-        z.call("start", {})
-        t_zstep = timed(lambda: z.call("step", {"n": 1}), n)
-        z.call("stop", {})
-        wall = time.perf_counter()
-        z.call("start", {})
-        for _ in range(n):
-            z.call("step", {"n": 1})
-        realtime = n * 0.01 / (time.perf_counter() - wall)
-        z.call("release_control", {})
-        z.close()
-        h = httpx.Client(base_url=srv.http_url, trust_env=False,
-                         headers={"content-type": "application/json"})
-        h.post("/v1/start", content=b"{}")
-        t_hstep = timed(lambda: h.post("/v1/step", content=b'{"n":1}').content, n)
-        h.close()
-
-    med = {k: statistics.median(v) * 1e6 for k, v in {
-        "local": t_local, "zecho": t_zecho, "hecho": t_hecho, "zstep": t_zstep,
-        "hstep": t_hstep}.items()}
+    med = {k: statistics.median(v) * 1e6 for k, v in times.items()}
     z_ratio = med["zstep"] / (med["zecho"] + med["local"])
     h_ratio = med["hstep"] / (med["hecho"] + med["local"])
     rows = [
@@ -139,7 +148,10 @@ def main() -> None:
     print(f"|{'-' * (width + 2)}|----------|--------|")
     for name, value, target in rows:
         print(f"| {name:<{width}} | {value} | {target} |")
-    print(f"\nmedians of {n} calls each; payload {size} bytes")
+    print(
+        f"\nmedians of {per_round * args.rounds} calls each in {args.rounds} interleaved rounds;"
+        f" step reply {size} bytes"
+    )
 
 
 if __name__ == "__main__":

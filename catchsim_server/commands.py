@@ -334,9 +334,9 @@ def set_object_pose(s: Service, req: SetPoseRequest) -> Pose:
                 "invalid_argument", "orientation must be a non-zero quaternion", "orientation"
             )
         orn = orn / norm
-    s.world.set_pose(req.handle, pos, orn)
     if req.handle == s.world.ball.handle:
         s.task.free_ball()
+    s.world.set_pose(req.handle, pos, orn)
     pos, orn = s.world.pose(req.handle)
     return Pose(position=pos.tolist(), orientation=orn.tolist())
 
@@ -361,9 +361,9 @@ def set_object_velocity(s: Service, req: SetTwistRequest) -> Twist:
     _movable(s, req.handle)
     lin = _bounded(req.linear, MAX_SPEED, "linear", "m/s")
     ang = _bounded(req.angular or [0.0, 0.0, 0.0], MAX_SPEED, "angular", "rad/s")
-    s.world.set_velocity(req.handle, lin, ang)
     if req.handle == s.world.ball.handle:
         s.task.free_ball()
+    s.world.set_velocity(req.handle, lin, ang)
     lin, ang = s.world.velocity(req.handle)
     return Twist(linear=lin.tolist(), angular=ang.tolist())
 

@@ -50,9 +50,11 @@ class CatchTask:
         self.t0 = 0.0
         self.phase: Phase = "idle"
         self._events: list[Event] = []
-        self._last_ball = np.zeros(3)
+        self._last_ball: np.ndarray | None = None
         self._idle_throw = self.next_seeded_throw(peek=True)
         self._hold_in_hand(self._idle_throw.wind_up_position, np.zeros(3))
+        # at rest in the hand the ball is made kinematic, so idle steps cost no pinning
+        world.set_kinematic(world.ball.handle, True)
 
     # throws ---------------------------------------------------------------------------------
     def next_seeded_throw(self, peek: bool = False) -> Throw:
@@ -68,24 +70,28 @@ class CatchTask:
         self.throw_id += 1
         self.t0 = now
         self.phase = "phase_a"
+        self.world.set_kinematic(self.world.ball.handle, False)
         self._hold_in_hand(*throw.hand_state(0.0)[:2])
         return self.throw_id
 
     def free_ball(self) -> None:
-        """Hand the ball to physics after a user placed or pushed it (a manual throw)."""
+        """Hand the ball to physics before a user places or pushes it (a manual throw).
+
+        The catch rule restarts from wherever the ball is at the next step, so a teleport
+        does not count as a sweep through the catch zone.
+        """
         if self.phase in ("idle", "phase_a", "caught"):
             self.throw = None
             self.throw_id += 1
             self.phase = "flight"
-        self._last_ball = self.world.pose(self.world.ball.handle)[0]
+        self.world.set_kinematic(self.world.ball.handle, False)
+        self._last_ball = None
 
     # stepping -------------------------------------------------------------------------------
     def after_physics_step(self, t: float, step: int) -> None:
         """Advance the task to simulation time ``t`` (s), inside control step ``step``."""
         world = self.world
-        if self.phase == "idle":
-            self._hold_in_hand(self._idle_throw.wind_up_position, np.zeros(3))
-        elif self.phase == "phase_a":
+        if self.phase == "phase_a":
             throw = self.throw
             tau = t - self.t0
             if tau < throw.release_time:
@@ -104,7 +110,8 @@ class CatchTask:
         elif self.phase == "flight":
             ball = world.pose(world.ball.handle)[0]
             catch_point = world.catch_point()
-            outcome, distance = self.rule.check(self._last_ball, ball, catch_point)
+            before = ball if self._last_ball is None else self._last_ball
+            outcome, distance = self.rule.check(before, ball, catch_point)
             self._last_ball = ball
             if outcome is not None:
                 self.phase = "caught" if outcome == "catch" else "landed"

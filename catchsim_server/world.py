@@ -100,6 +100,7 @@ class World:
         scene = self.scene
         self._objects.clear()
         self._by_handle.clear()
+        self._kinematic: set[int] = set()
         pb.resetSimulation(physicsClientId=cid)
         pb.setTimeStep(self.dt, physicsClientId=cid)
         pb.setGravity(0.0, 0.0, -self.gravity, physicsClientId=cid)
@@ -333,7 +334,7 @@ class World:
         if obj.type == "body":
             lin, ang = pb.getBaseVelocity(obj.body, physicsClientId=cid)
             lin = np.array(lin)
-            if handle == self.ball.handle:
+            if handle == self.ball.handle and handle not in self._kinematic:
                 lin[2] -= self.gravity * self.dt / 2
             return lin, np.array(ang)
         state = pb.getLinkState(
@@ -368,6 +369,24 @@ class World:
         if handle == self.ball.handle:
             lin[2] += self.gravity * self.dt / 2
         pb.resetBaseVelocity(obj.body, lin.tolist(), angular.tolist(), physicsClientId=self._cid)
+
+    def set_kinematic(self, handle: int, on: bool) -> None:
+        """Make the ball kinematic (massless: gravity and contacts leave it where it is put)
+        or dynamic again, at rest; a no-op when it already is."""
+        if on == (handle in self._kinematic):
+            return
+        obj = self._by_handle[handle]
+        mass = 0.0 if on else self.scene.ball.mass
+        pb.changeDynamics(obj.body, -1, mass=mass, physicsClientId=self._cid)
+        if on:
+            self._kinematic.add(handle)
+            # a massless body still moves with its stored velocity: zero it
+            pb.resetBaseVelocity(
+                obj.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self._cid
+            )
+        else:
+            self._kinematic.discard(handle)
+            self.set_velocity(handle, np.zeros(3), np.zeros(3))
 
     def catch_point(self) -> np.ndarray:
         """World position of the catch-zone centre, shape (3,), m."""

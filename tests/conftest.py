@@ -2,16 +2,31 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
+from types import SimpleNamespace
 
 import pytest
+
 from catchsim_client.client import Client
 from catchsim_client.embedded import EmbeddedServer
 
+REMOTE_ZENOH = "CATCHSIM_SERVER_ZENOH"
+REMOTE_HTTP = "CATCHSIM_SERVER_HTTP"
+
 
 @pytest.fixture(scope="session")
-def server() -> Iterator[EmbeddedServer]:
-    """One catch_6dof server for the session; tests reset it to the state they need."""
+def server() -> Iterator[EmbeddedServer | SimpleNamespace]:
+    """One catch_6dof server (seed 3) for the session; tests reset it as they need.
+
+    With ``CATCHSIM_SERVER_ZENOH`` and ``CATCHSIM_SERVER_HTTP`` set (the compose run in
+    docker/), the tests talk to that server instead of starting one.
+    """
+    if os.environ.get(REMOTE_ZENOH) and os.environ.get(REMOTE_HTTP):
+        yield SimpleNamespace(
+            zenoh_endpoint=os.environ[REMOTE_ZENOH], http_url=os.environ[REMOTE_HTTP]
+        )
+        return
     with EmbeddedServer("catch_6dof", seed=3) as srv:
         yield srv
 

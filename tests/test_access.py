@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import httpx
 import pytest
+
 from catchsim_client.client import Client
 from catchsim_client.embedded import EmbeddedServer
 from catchsim_client.wire import HttpWire, RemoteError, ZenohWire

@@ -6,6 +6,7 @@ import json
 
 import httpx
 import pytest
+
 from catchsim_client.client import Client
 
 BALL, JOINT1, FLOOR, ROBOT = "ball", "joint1", "floor", "xarm6"

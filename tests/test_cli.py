@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from catchsim_client.embedded import free_port
 
+from catchsim_client.embedded import free_port
 from catchsim_server.scene import SceneError, load_scene
 
 CLI = [sys.executable, "-m", "catchsim_server.cli"]

@@ -6,6 +6,7 @@ import threading
 
 import numpy as np
 import pytest
+
 from catchsim_client import remote_api as vrep
 from catchsim_client.client import Client
 from catchsim_client.embedded import EmbeddedServer

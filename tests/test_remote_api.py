@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from catchsim_client import remote_api as vrep
 from catchsim_client.cli import main as catchsim_main
 

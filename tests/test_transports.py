@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import httpx
 import pytest
-from catchsim_client.client import Client
 
+from catchsim_client.client import Client
 from catchsim_server.registry import load_builtin_commands
 
 

@@ -11,6 +11,7 @@ import argparse
 import math
 
 import numpy as np
+
 from catchsim_client import remote_api as vrep
 from catchsim_client.embedded import EmbeddedServer
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from catchsim_client.client import Client
 from catchsim_client.wire import RemoteError
 

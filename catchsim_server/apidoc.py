@@ -1,0 +1,100 @@
+"""The command reference, generated from the registry (``docs/api.md``).
+
+    python -m catchsim_server.apidoc > docs/api.md
+
+A test regenerates it and compares, so the page cannot drift from the code.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from catchsim_server.registry import REGISTRY, load_builtin_commands
+
+
+def _type(schema: dict[str, Any], defs: dict[str, Any]) -> str:
+    if "$ref" in schema:
+        return schema["$ref"].rsplit("/", 1)[-1]
+    if "anyOf" in schema:
+        return " or ".join(_type(s, defs) for s in schema["anyOf"])
+    kind = schema.get("type", "any")
+    if kind == "array":
+        item = _type(schema.get("items", {}), defs)
+        n = schema.get("minItems")
+        size = f"[{n}]" if n is not None and n == schema.get("maxItems") else "[]"
+        return f"{item}{size}"
+    return {
+        "number": "float",
+        "integer": "int",
+        "boolean": "bool",
+        "string": "str",
+        "null": "null",
+        "object": "object",
+    }.get(kind, kind)
+
+
+def _fields(model: type) -> list[str]:
+    schema = model.model_json_schema()
+    defs = schema.get("$defs", {})
+    required = set(schema.get("required", []))
+    rows = []
+    for name, prop in schema.get("properties", {}).items():
+        default = (
+            "" if name in required else f" = {prop.get('default')!r}" if ("default" in prop) else ""
+        )
+        desc = prop.get("description", "")
+        rows.append(f"`{name}`: {_type(prop, defs)}{default}" + (f" ({desc})" if desc else ""))
+    return rows
+
+
+def command_table() -> str:
+    """Markdown table: command, what it does, whether it needs the control lease."""
+    load_builtin_commands()
+    lines = ["| command | does | control |", "|---|---|---|"]
+    for cmd in REGISTRY.values():
+        lines.append(f"| `{cmd.name}` | {cmd.summary} | {'yes' if cmd.control else ''} |")
+    return "\n".join(lines)
+
+
+def reference() -> str:
+    """The whole ``docs/api.md`` page."""
+    load_builtin_commands()
+    out = [
+        "# Command reference",
+        "",
+        "Generated from the command registry by `python -m catchsim_server.apidoc`; do not",
+        "edit by hand. Every command is served as `POST /v1/<command>` (HTTP) and as the",
+        "zenoh queryable `catchsim/<scene>/cmd/<command>`, with the same JSON fields. Units",
+        "are SI (m, s, rad, m/s, rad/s), frames are world, quaternions are (x, y, z, w).",
+        "Commands marked *control* need the control lease (taken implicitly by the first",
+        "such command of a client, renewed by each, lapsing after `--lease-timeout` s).",
+        "",
+        'Errors: `{"error": {"code", "message", "field"}}` with codes `invalid_argument`',
+        "(HTTP 400), `unauthenticated` (401), `permission_denied` (403), `not_found` (404),",
+        "`failed_precondition` (409), `internal` (500); on zenoh, an error reply with the",
+        "same body. A refused command changes nothing.",
+        "",
+        command_table(),
+        "",
+    ]
+    for cmd in REGISTRY.values():
+        out += [
+            f"## `{cmd.name}`",
+            "",
+            cmd.summary + (" *(control)*" if cmd.control else ""),
+            "",
+            "Request:",
+        ]
+        out += [f"- {row}" for row in _fields(cmd.request)] or ["- (no fields)"]
+        out += ["", "Response:"]
+        out += [f"- {row}" for row in _fields(cmd.response)] or ["- (no fields)"]
+        out.append("")
+    return "\n".join(out)
+
+
+def main() -> None:
+    print(reference(), end="")
+
+
+if __name__ == "__main__":
+    main()
