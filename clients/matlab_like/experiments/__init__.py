@@ -5,6 +5,7 @@ module that holds it; modules are imported only when chosen so torch stays out o
 """
 
 EXPERIMENTS: dict[str, str] = {
+    "anticipation": "catchsim_client.experiments.anticipation",
     "dmp": "catchsim_client.experiments.dmp_figures",
     "tracker": "catchsim_client.experiments.tracker_pictures",
 }

@@ -1,0 +1,225 @@
+"""The headline study: chapter 3's network tables and the catching success of three methods.
+
+``catchsim experiment anticipation --out results/anticipation [--quick]``:
+
+1. draws the cross-validation (1000), test (500) and catching (500, 40 dB) throws of the 3R
+   throw distribution with the ideal tracker (same thrower and tracker code as the server);
+2. runs the Monte Carlo cross-validation of the one-, two- and four-network archetypes
+   (tables 3.1 to 3.3: test error against hidden neurons) and plots error against neurons;
+3. simulates the 3R arm catching with the classical method (start sample m), the
+   anticipation method (best two-network model, switch sample k) and the oracle
+   (:class:`~catchsim_client.control.oracle.BoundOracle`), at the configured joint speed
+   and at ``--also-qdot`` slower ones, and prints the success table.
+
+Writes ``table_3_1_one.{csv,md}``, ``table_3_2_two``, ``table_3_3_four``,
+``mccv_summary``, ``success``, ``trials.csv`` (per trial and method), ``error_vs_neurons.png``,
+``success.png``, ``config.json`` and ``summary.json`` to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from catchsim_client.experiments import common
+
+ARCHETYPE_TABLES = {"one": "table_3_1_one", "two": "table_3_2_two", "four": "table_3_3_four"}
+DISSERTATION = {
+    "one": {"layout": "5", "position_error": 3.55e-2, "velocity_error": 0.474},
+    "two": {"layout": "9 (pos), 7 (vel)", "position_error": 2.44e-2, "velocity_error": 0.471},
+    "four": {"layout": "-", "position_error": np.nan, "velocity_error": np.nan},
+}
+"""Chapter 3's test errors (its own synthetic data), from METHOD.md section 2."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment anticipation``."""
+    common.add_common_arguments(parser)
+    parser.add_argument(
+        "--also-qdot",
+        type=float,
+        nargs="*",
+        default=[1.5],
+        help="further joint speed limits for the success table, rad/s (default: 1.5)",
+    )
+
+
+def layout_rows(training: common.Training) -> list[dict[str, Any]]:
+    """Per (sub-network, neurons): best-fold validation and test errors, RMS by group.
+
+    ``pos_rms`` (m) and ``vel_rms`` (m/s) are the root of the summed per-axis test MSE
+    of the sub-network's position or velocity outputs (NaN where it has none).
+    """
+    rows = []
+    for r in training.rows:
+        pos = [r.get(f"test_rmse_{a}") for a in ("x", "y", "z")]
+        vel = [r.get(f"test_rmse_{a}") for a in ("vx", "vy", "vz")]
+        rows.append(
+            {
+                "subnet": r["subnet"],
+                "neurons": r["neurons"],
+                "best_fold": r["best_fold"],
+                "val_mse": r["val_mse"],
+                "test_mse": r["test_mse"],
+                "pos_rms": float(np.sqrt(sum(p**2 for p in pos))) if None not in pos else np.nan,
+                "vel_rms": float(np.sqrt(sum(v**2 for v in vel))) if None not in vel else np.nan,
+                **{
+                    f"rmse_{a}": r[f"test_rmse_{a}"]
+                    for a in ("vx", "vy", "vz")
+                    if f"test_rmse_{a}" in r
+                },
+                "epochs": r["epochs"],
+                "selected": r["selected"],
+            }
+        )
+    return rows
+
+
+def summary_row(archetype: str, training: common.Training) -> dict[str, Any]:
+    """Best layout and test errors beside the dissertation's."""
+    e = training.test_errors
+    ref = DISSERTATION[archetype]
+    return {
+        "archetype": archetype,
+        "best_layout": ", ".join(f"{k} {v}" for k, v in training.best_layout.items()),
+        "position_error_m": e["position_error"],
+        "velocity_error_mps": e["velocity_error"],
+        "rmse_vx": e["rmse_vx"],
+        "rmse_vy": e["rmse_vy"],
+        "rmse_vz": e["rmse_vz"],
+        "dissertation_layout": ref["layout"],
+        "dissertation_position_error_m": ref["position_error"],
+        "dissertation_velocity_error_mps": ref["velocity_error"],
+        "train_wall_s": training.wall_time,
+    }
+
+
+def plot_error_vs_neurons(tables: dict[str, list[dict[str, Any]]], path: Path) -> Path:
+    """Test position and velocity RMS error against hidden neurons, one line per sub-net."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for archetype, rows in tables.items():
+        for subnet in dict.fromkeys(r["subnet"] for r in rows):
+            sub = [r for r in rows if r["subnet"] == subnet]
+            n = [r["neurons"] for r in sub]
+            for ax, key in zip(axes, ("pos_rms", "vel_rms"), strict=True):
+                y = [r[key] for r in sub]
+                if not np.all(np.isnan(y)):
+                    ax.plot(n, y, marker="o", ms=3, label=f"{archetype}: {subnet}")
+    axes[0].set(xlabel="hidden neurons", ylabel="test position RMS error (m)")
+    axes[1].set(xlabel="hidden neurons", ylabel="test velocity RMS error (m/s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return common.save_figure(fig, path)
+
+
+def plot_success(rows: list[dict[str, Any]], path: Path) -> Path:
+    """Grouped bars: success rate of each method at each joint speed limit."""
+    fig, ax = common.new_figure()
+    speeds = sorted({r["qdot_max"] for r in rows}, reverse=True)
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    width = 0.8 / len(methods)
+    for j, method in enumerate(methods):
+        y = [
+            next(r["success"] for r in rows if r["method"] == method and r["qdot_max"] == s)
+            for s in speeds
+        ]
+        ax.bar(np.arange(len(speeds)) + j * width, y, width, label=method)
+    ax.set_xticks(np.arange(len(speeds)) + width * (len(methods) - 1) / 2)
+    ax.set_xticklabels([f"{s:g} rad/s" for s in speeds])
+    ax.set(ylabel="success rate", ylim=(0, 1))
+    ax.legend()
+    ax.grid(axis="y", alpha=0.3)
+    return common.save_figure(fig, path)
+
+
+def success_table(
+    cfg: common.StudyConfig, data: common.StudyData, model: Any, speeds: list[float], out: Path
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Success of the three methods at each joint speed; per-trial CSV; bound checks."""
+    rows, per_trial = [], {}
+    for qdot in speeds:
+        c = replace(cfg, qdot_max=qdot)
+        for name, strategy in common.standard_strategies(c, model).items():
+            results = common.simulate(data.trials, strategy, c, f"{name} {qdot:g} rad/s")
+            rows.append(common.success_summary(name, results, qdot_max=qdot))
+            per_trial[f"{name}@{qdot:g}"] = [bool(r.success) for r in results]
+    with (out / "trials.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(["trial", *per_trial])
+        columns = zip(*per_trial.values(), strict=True)
+        writer.writerows([i, *map(int, col)] for i, col in enumerate(columns))
+    checks = {}
+    for qdot in speeds:
+        oracle = np.array(per_trial[f"oracle@{qdot:g}"])
+        for name in ("classical", "anticipation"):
+            beyond = np.array(per_trial[f"{name}@{qdot:g}"]) & ~oracle
+            checks[f"{name}_caught_oracle_missed@{qdot:g}"] = int(beyond.sum())
+    return rows, checks
+
+
+def gain(rows: list[dict[str, Any]], qdot: float) -> dict[str, float]:
+    """Anticipation over classical at one joint speed: absolute points and relative."""
+    rate = {r["method"]: r["success"] for r in rows if r["qdot_max"] == qdot}
+    a, c = rate["anticipation"], rate["classical"]
+    return {"absolute": a - c, "relative": (a - c) / c if c else np.nan}
+
+
+def run(args: argparse.Namespace) -> int:
+    """``catchsim experiment anticipation``: tables 3.1-3.3 and the success table."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    dist, source = common.throw_distribution()
+    print(common.describe(cfg, source))
+    data = common.load_study(cfg, cache, dist, source)
+    common.write_config(cfg, dist, source, out)
+
+    trainings, tables, summary = {}, {}, []
+    for archetype, name in ARCHETYPE_TABLES.items():
+        print(f"cross-validation sweep: {archetype} network(s)")
+        trainings[archetype] = common.cached_training(
+            cache, data.cv, data.test, archetype, cfg.L, cfg.sweep(), cfg.train_workers
+        )
+        tables[archetype] = layout_rows(trainings[archetype])
+        common.write_table(tables[archetype], out, name, f"{name}: {archetype} archetype")
+        summary.append(summary_row(archetype, trainings[archetype]))
+    mccv_md = common.write_table(summary, out, "mccv_summary", "Best layouts and test errors")
+    plot_error_vs_neurons(tables, out / "error_vs_neurons.png")
+
+    speeds = [cfg.qdot_max, *[s for s in args.also_qdot if s != cfg.qdot_max]]
+    rows, checks = success_table(cfg, data, trainings["two"].model, speeds, out)
+    success_md = common.write_table(rows, out, "success", "Catching success")
+    plot_success(rows, out / "success.png")
+    gains = {f"{s:g}": gain(rows, s) for s in speeds}
+    elapsed = time.perf_counter() - start
+    (out / "summary.json").write_text(
+        json.dumps(
+            {"gains": gains, "bound_checks": checks, "wall_s": elapsed, "source": source},
+            indent=1,
+        )
+        + "\n"
+    )
+    print(mccv_md)
+    print()
+    print(success_md)
+    for s, g in gains.items():
+        print(
+            f"anticipation - classical at {s} rad/s: {100 * g['absolute']:+.1f} points "
+            f"({100 * g['relative']:+.1f} % relative)"
+        )
+    print(f"trials the oracle missed but a method caught: {checks}")
+    print(f"{elapsed:.1f} s -> {out}")
+    return 0
