@@ -173,7 +173,7 @@ class Service:
         }
 
     def state_message(self) -> dict[str, Any]:
-        """The per-step state published on the stream (see docs/api.md)."""
+        """The per-step state published on the streams (fields in docs/api.md, "Streams")."""
         objects = {}
         for obj in self.world.objects():
             if obj.type == "joint" or (obj.name == "floor"):
