@@ -25,21 +25,30 @@ def _add_common(parser: argparse.ArgumentParser, out_default: str) -> None:
     parser.add_argument("--quick", action="store_true", help="a small smoke run")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The full parser; only the module of the command named in ``argv`` is imported.
+
+    Importing every experiment to build ``--help`` would pull torch into every start-up and
+    let one broken study break all commands, so the others get their common flags only.
+    """
+    words = [w for w in argv if not w.startswith("-")]
+    chosen = words[:2] if words[:1] == ["experiment"] else words[:1]
     parser = argparse.ArgumentParser(prog="catchsim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         _add_common(p, f"results/{name}")
         p.set_defaults(_module=module)
-        _module_arguments(module, p)
+        if chosen == [name]:
+            _module_arguments(module, p)
     exp = sub.add_parser("experiment", help="run one study of METHOD.md")
     exp_sub = exp.add_subparsers(dest="experiment", required=True)
     for name, module in EXPERIMENTS.items():
         p = exp_sub.add_parser(name, help=f"the {name} study")
         _add_common(p, f"results/{name}")
         p.set_defaults(_module=module)
-        _module_arguments(module, p)
+        if chosen == ["experiment", name]:
+            _module_arguments(module, p)
     return parser
 
 
@@ -50,7 +59,8 @@ def _module_arguments(module: str, parser: argparse.ArgumentParser) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(argv).parse_args(argv)
     return int(importlib.import_module(args._module).run(args) or 0)
 
 
