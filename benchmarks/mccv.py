@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import time
 import timeit
 
 import numpy as np
 import torch
+
 from catchsim_client.dataset import anticipation_arrays, generate
 from catchsim_client.predictors.fnn import MinMax, flatten_inputs
 from catchsim_client.predictors.mccv import run_mccv
@@ -99,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         "folds": 5 if args.quick else 50,
         "max_iter": 300 if args.quick else 5000,
     }
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
     result = run_mccv(
         X_cv,
         Y_cv,
@@ -110,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         **sweep,
     )
     layouts = len(result.neurons)
+    # Worker processes have been joined, so their CPU time is in RUSAGE_CHILDREN; on a
+    # shared machine it shows what the sweep would take with both cores to itself.
+    cpu = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - cpu_before
 
     sub_nets, sub_iters = (8, 50) if args.quick else (40, 200)
     fast = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float32)
@@ -125,6 +131,11 @@ def main(argv: list[str] | None = None) -> int:
             f"<= {sweep['max_iter']} it",
             f"{result.wall_time:.1f} s",
             "<= 300 s (19 x 50 x 5000)",
+        ),
+        (
+            "  sweep CPU time in workers / 2 cores",
+            f"{cpu:.0f} s / 2 = {cpu / 2:.0f} s" if args.workers > 1 else "n/a (in process)",
+            "",
         ),
         (
             "  epochs per net (mean / max)",
