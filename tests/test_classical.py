@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from catchsim_client.predictors.classical import ClassicalPredictor, fit_parabola
 from catchsim_client.predictors.parabola import G, Parabola
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+
 from catchsim_client.predictors.fnn import ARCHETYPES, MinMax, NumpyFNN, flatten_inputs
 from catchsim_client.predictors.mccv import release_errors, run_mccv
 from catchsim_client.predictors.model_io import load_model, save_model

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 import torch
+
 from catchsim_client.predictors.scg import BatchedSCG
 
 
