@@ -6,6 +6,14 @@ module that holds it; modules are imported only when chosen so torch stays out o
 
 EXPERIMENTS: dict[str, str] = {
     "anticipation": "catchsim_client.experiments.anticipation",
+    "lcurve": "catchsim_client.experiments.lcurve",
+    "snr": "catchsim_client.experiments.snr",
+    "switching": "catchsim_client.experiments.switching",
+    "joint_speed": "catchsim_client.experiments.joint_speed",
+    "window": "catchsim_client.experiments.window",
+    "clusters": "catchsim_client.experiments.clusters",
+    "static_thrower": "catchsim_client.experiments.static_thrower",
+    "results": "catchsim_client.experiments.results_page",
     "dmp": "catchsim_client.experiments.dmp_figures",
     "tracker": "catchsim_client.experiments.tracker_pictures",
 }

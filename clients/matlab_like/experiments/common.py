@@ -153,7 +153,7 @@ class StudyConfig:
 QUICK = {
     "n_cv": 200,
     "n_test": 100,
-    "n_trials": 40,
+    "n_trials": 30,
     "neurons": (5, 9),
     "folds": 4,
     "max_iter": 200,
@@ -498,3 +498,59 @@ def standard_strategies(
         "anticipation": AnticipationStrategy(FNNRelease(model), cfg.switch_k, start_on=L or cfg.L),
         "oracle": BoundOracle(catch_radius=cfg.catch_radius),
     }
+
+
+def run_methods(
+    trials: Sequence[Trial],
+    cfg: StudyConfig,
+    strategies: dict[str, Strategy],
+    **columns: Any,
+) -> list[dict[str, Any]]:
+    """Success rows of several strategies on the same trials, tagged with ``columns``."""
+    label = " ".join(f"{k}={v}" for k, v in columns.items())
+    return [
+        success_summary(name, simulate(trials, s, cfg, f"{name} {label}".strip()), **columns)
+        for name, s in strategies.items()
+    ]
+
+
+def plot_lines(
+    rows: Sequence[dict[str, Any]],
+    x: str,
+    path: Path,
+    xlabel: str,
+    group: str = "method",
+    y: str = "success",
+    ylabel: str = "success rate",
+) -> Path:
+    """One line of ``y`` against ``x`` per value of ``group``."""
+    fig, ax = new_figure()
+    for name in dict.fromkeys(r[group] for r in rows):
+        sub = [r for r in rows if r[group] == name]
+        ax.plot([r[x] for r in sub], [r[y] for r in sub], marker="o", label=str(name))
+    ax.set(xlabel=xlabel, ylabel=ylabel)
+    if y == "success":
+        ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path)
+
+
+def finish(out: Path, name: str, title: str, rows: Sequence[dict[str, Any]], start: float) -> int:
+    """Write the study's table, print it with the wall time; the CLI's exit code."""
+    import time
+
+    print(write_table(rows, out, name, title))
+    print(f"{time.perf_counter() - start:.1f} s -> {out}")
+    return 0
+
+
+def subset(ds: ThrowDataset, index: NDArray[np.int64]) -> ThrowDataset:
+    """The throws ``index`` of ``ds`` as a dataset of their own (same metadata)."""
+    return ThrowDataset(
+        **{k: v[index] for k, v in ds.arrays().items()},
+        seed=ds.seed,
+        rate_hz=ds.rate_hz,
+        distribution=ds.distribution,
+        noise=ds.noise,
+    )

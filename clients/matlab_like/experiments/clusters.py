@@ -1,0 +1,116 @@
+"""Chapter 4: clustering the training set, a network per cluster, success per cluster.
+
+``catchsim experiment clusters --out results/clusters [--quick]``: k-means (3 clusters,
+scikit-learn) on the cross-validation throws' true release velocity, and separately on
+their landing point (x, y). Each cluster gets its own two-network model (the layouts the
+full-data sweep chose, cross-validated on the cluster's throws only). Test and catching
+throws are assigned to the nearest centroid by their true feature, so this measures what
+specialised networks could gain if the cluster were known. Per cluster: classical, the
+full-data network, the cluster's network, the oracle. Writes ``clusters.{csv,md}``,
+``clusters.png``, ``config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from catchsim_client.control.strategies import AnticipationStrategy
+from catchsim_client.dataset import ThrowDataset
+from catchsim_client.experiments import common
+
+CLUSTERS = 3
+FEATURES = {
+    "release_velocity": lambda ds: ds.release[:, 3:],
+    "landing_point": lambda ds: ds.landing[:, :2],
+}
+"""Clustering features of a dataset, (N, 3) m/s and (N, 2) m."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment clusters``."""
+    common.add_common_arguments(parser)
+
+
+def _labels(feature: str, cv: ThrowDataset, others: list[ThrowDataset], seed: int) -> list:
+    from sklearn.cluster import KMeans
+
+    kmeans = KMeans(CLUSTERS, n_init=10, random_state=seed).fit(FEATURES[feature](cv))
+    return [kmeans.labels_] + [kmeans.predict(FEATURES[feature](ds)) for ds in others]
+
+
+def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
+    """Success per cluster and method, one panel per clustering feature."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(FEATURES), figsize=(10, 3.6), sharey=True)
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    width = 0.8 / len(methods)
+    for ax, feature in zip(axes, FEATURES, strict=True):
+        for j, method in enumerate(methods):
+            sub = [r for r in rows if r["feature"] == feature and r["method"] == method]
+            ax.bar(
+                [r["cluster"] + j * width for r in sub],
+                [r["success"] for r in sub],
+                width,
+                label=method,
+            )
+        ax.set(title=feature, xlabel="cluster", ylim=(0, 1))
+        ax.set_xticks(np.arange(CLUSTERS) + width * (len(methods) - 1) / 2)
+        ax.set_xticklabels([str(c) for c in range(CLUSTERS)])
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("success rate")
+    axes[0].legend(fontsize=7)
+    return common.save_figure(fig, path)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Cluster, train per cluster, and compare success per cluster."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    data = common.load_study(cfg, cache)
+    print(common.describe(cfg, data.source))
+    common.write_config(cfg, data.dist, data.source, out)
+    full = common.cached_training(
+        cache, data.cv, data.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
+    )
+    # The full-data layouts: a whole sweep per cluster would cost six full sweeps.
+    sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(full.best_layout.values())))}
+    base = common.standard_strategies(cfg, full.model)
+    rows = []
+    for feature in FEATURES:
+        cv_l, test_l, trial_l = _labels(feature, data.cv, [data.test, data.trials_ds], cfg.seed)
+        for c in range(CLUSTERS):
+            training = common.cached_training(
+                cache,
+                common.subset(data.cv, np.flatnonzero(cv_l == c)),
+                common.subset(data.test, np.flatnonzero(test_l == c)),
+                "two",
+                cfg.L,
+                sweep,
+                cfg.train_workers,
+            )
+            strategies = {
+                "classical": base["classical"],
+                "anticipation (all data)": base["anticipation"],
+                "anticipation (cluster)": AnticipationStrategy(
+                    common.FNNRelease(training.model), cfg.switch_k, cfg.L
+                ),
+                "oracle": base["oracle"],
+            }
+            trials = [data.trials[i] for i in np.flatnonzero(trial_l == c)]
+            for row in common.run_methods(trials, cfg, strategies, feature=feature, cluster=c):
+                row["cv_throws"] = int(np.sum(cv_l == c))
+                row["cluster_position_error_m"] = training.test_errors["position_error"]
+                row["cluster_velocity_error_mps"] = training.test_errors["velocity_error"]
+                rows.append(row)
+    plot_clusters(rows, out / "clusters.png")
+    return common.finish(out, "clusters", "Success per cluster", rows, start)

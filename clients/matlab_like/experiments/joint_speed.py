@@ -1,0 +1,44 @@
+"""Chapter 4: the effect of the maximum joint velocity on catching success.
+
+``catchsim experiment joint_speed --out results/joint_speed [--quick]``: the same trials
+(40 dB) with every joint limited to 1 to 6 rad/s, for the three methods. Writes
+``joint_speed.{csv,md}``, ``joint_speed.png``, ``config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from catchsim_client.experiments import common
+
+SPEEDS = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
+QUICK_SPEEDS = (1.0, 3.0)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment joint_speed``."""
+    common.add_common_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Success of the three methods at each joint speed limit."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    data = common.load_study(cfg, cache)
+    print(common.describe(cfg, data.source))
+    common.write_config(cfg, data.dist, data.source, out)
+    model = common.cached_training(
+        cache, data.cv, data.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
+    ).model
+    rows = []
+    for qdot in QUICK_SPEEDS if cfg.quick else SPEEDS:
+        c = replace(cfg, qdot_max=qdot)
+        rows += common.run_methods(
+            data.trials, c, common.standard_strategies(c, model), qdot_max=qdot
+        )
+    common.plot_lines(rows, "qdot_max", out / "joint_speed.png", "joint speed limit (rad/s)")
+    return common.finish(out, "joint_speed", "Success against joint speed limit", rows, start)

@@ -1,0 +1,169 @@
+"""The results page: ``docs/results.md`` regenerated from the studies' output folders.
+
+``catchsim experiment results --from results --out docs`` reads the folders the 3R studies
+wrote (``results/anticipation``, ``results/snr``, ...), copies their figures to
+``docs/figures/`` and writes ``docs/results.md``: every table beside the dissertation's
+numbers, the checks of the qualitative claims computed from the tables, and the
+parameters each result depends on. A study whose folder is missing is listed as not run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+from pathlib import Path
+
+STUDIES = (
+    ("anticipation", "Chapter 3: networks and catching success"),
+    ("lcurve", "Chapter 3: error against L (figure 3.6)"),
+    ("snr", "Chapter 4: sensor SNR"),
+    ("switching", "Chapter 4: start sample m and switch sample k"),
+    ("joint_speed", "Chapter 4: maximum joint velocity"),
+    ("window", "Chapter 4: L = 20 against L = 30"),
+    ("clusters", "Chapter 4: clustered training sets"),
+    ("static_thrower", "Chapter 4: static thrower"),
+)
+COMMANDS = (
+    "for s in anticipation lcurve snr switching joint_speed window clusters static_thrower; do\n"
+    "  catchsim experiment $s --out results/$s --cache results/cache\n"
+    "done\n"
+    "catchsim experiment results --from results --out docs"
+)
+
+NOTES = Path(__file__).with_name("results_notes.md")
+"""Hand-written discussion, inserted as is (the numbers it cites come from a full run)."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment results``."""
+    parser.add_argument("--from", dest="source", default="results", help="study folders")
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    """Rows of a CSV file as dicts of strings."""
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def claims(folder: Path) -> list[str]:
+    """The issue's qualitative claims, checked against the anticipation study's tables."""
+    lines = []
+    summary = {r["archetype"]: r for r in read_csv(folder / "mccv_summary.csv")}
+    one, two = (float(summary[a]["position_error_m"]) for a in ("one", "two"))
+    lines.append(
+        f"- Two networks beat one on position error: **{'yes' if two < one else 'no'}** "
+        f"({two:.3g} m against {one:.3g} m; dissertation 2.44e-2 against 3.55e-2)."
+    )
+    rows = read_csv(folder / "success.csv")
+    for qdot in dict.fromkeys(r["qdot_max"] for r in rows):
+        rate = {r["method"]: float(r["success"]) for r in rows if r["qdot_max"] == qdot}
+        a, c, o = rate["anticipation"], rate["classical"], rate["oracle"]
+        rel = (a - c) / c if c else float("nan")
+        lines.append(
+            f"- At {float(qdot):g} rad/s: anticipation {a:.3f}, classical {c:.3f}, oracle "
+            f"{o:.3f}; anticipation - classical = {100 * (a - c):+.1f} points "
+            f"({100 * rel:+.1f} % relative); oracle bounds both: "
+            f"**{'yes' if o >= max(a, c) else 'no'}**."
+        )
+    checks = json.loads((folder / "summary.json").read_text())["bound_checks"]
+    beyond = sum(checks.values())
+    lines.append(
+        f"- Trials a method caught that the oracle missed (all speeds): {beyond} "
+        f"({', '.join(f'{k}: {v}' for k, v in checks.items())})."
+    )
+    return lines
+
+
+def parameters(folder: Path) -> list[str]:
+    """The parameters a study's results depend on, from its ``config.json``."""
+    data = json.loads((folder / "config.json").read_text())
+    cfg, arm, throws = data["config"], data["arm"], data["throws"]
+    keep = (
+        "distance",
+        "lateral",
+        "release_height",
+        "speed",
+        "flight_time",
+        "aim_center",
+        "aim_radius",
+        "outside_fraction",
+        "outside_radius",
+        "aim_min_height",
+    )
+    return [
+        f"- Arm: 3R, base {arm['base']} m, links {arm['l1']}/{arm['l2']}/{arm['l3']} m, "
+        f"joint limits {[round(q, 4) for q in arm['q_min']]} to "
+        f"{[round(q, 4) for q in arm['q_max']]} rad, joint speed limit {cfg['qdot_max']} rad/s "
+        "(swept in the joint-speed study), start in the best-manipulability posture; "
+        "Jacobian IK at 100 Hz, stop within 2 mm.",
+        f"- Catch: ball within {cfg['catch_radius']} m of the end-effector during the flight.",
+        f"- Tracker: ideal (truth + AWGN per coordinate series), {cfg['rate_hz']} Hz; SNR "
+        f"{cfg['train_snr_db']} dB for training and test throws, {cfg['catch_snr_db']} dB "
+        "for the catching trials.",
+        f"- Throws: {data['throws_source']}: "
+        + ", ".join(f"{k} {throws[k]}" for k in keep if k in throws)
+        + ".",
+        f"- Data: {cfg['n_cv']} cross-validation, {cfg['n_test']} test, {cfg['n_trials']} "
+        f"catching throws; seeds {data['seeds']} (base seed {cfg['seed']}).",
+        f"- Networks: L = {cfg['L']}, neurons {cfg['neurons'][0]} to {cfg['neurons'][-1]}, "
+        f"K = {cfg['folds']} folds (75/25), SCG <= {cfg['max_iter']} iterations, early stop "
+        f"after {cfg['patience']}.",
+        f"- Methods: classical starts after m = {cfg['classical_m']} flight samples; "
+        f"anticipation starts at phase-A sample L and switches to the classical fit after "
+        f"k = {cfg['switch_k']} flight samples; oracle = true flight with the near-miss rule.",
+        f"- Quick mode: {cfg['quick']}.",
+    ]
+
+
+def study_section(name: str, title: str, folder: Path, figures: Path) -> list[str]:
+    """A study's tables (its ``*.md`` files) and figures (copied next to the page)."""
+    lines = [f"## {title}", ""]
+    if not folder.is_dir():
+        return lines + [f"Not run (no `{folder}`).", ""]
+    for md in sorted(folder.glob("*.md")):
+        text = md.read_text().replace("## ", "### ", 1)
+        lines += [text, ""]
+    for png in sorted(folder.glob("*.png")):
+        target = figures / f"{name}_{png.name}"
+        shutil.copyfile(png, target)
+        lines += [f"![{name}: {png.stem}](figures/{target.name})", ""]
+    return lines
+
+
+def render(source: Path, out: Path) -> str:
+    """The whole page as Markdown (figures copied to ``out/figures``)."""
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    head = source / "anticipation"
+    lines = [
+        "# Results: the 3R catching study (chapters 3 and 4)",
+        "",
+        "Generated by `catchsim experiment results`; regenerate everything with",
+        "",
+        "```",
+        COMMANDS,
+        "```",
+        "",
+        "(add `--quick` to each study for a smoke run). Tables are copies of the CSV/Markdown "
+        "files each study writes; the dissertation's numbers are those of METHOD.md.",
+        "",
+    ]
+    if head.is_dir():
+        lines += ["## Parameters", "", *parameters(head), "", "## Claims", "", *claims(head), ""]
+    if NOTES.is_file():
+        lines += [NOTES.read_text(), ""]
+    for name, title in STUDIES:
+        lines += study_section(name, title, source / name, figures)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write ``results.md`` into ``--out``."""
+    out = Path(args.out)
+    page = render(Path(args.source), out)
+    path = out / "results.md"
+    path.write_text(page)
+    print(f"-> {path}")
+    return 0

@@ -1,0 +1,45 @@
+"""Chapter 4: robustness to sensor noise, catching success against the trials' SNR.
+
+``catchsim experiment snr --out results/snr [--quick]``: the network is trained on the
+usual 35 to 45 dB data; the catching trials are drawn at 20, 30, 40, 50 and 60 dB (the same
+throws, only the noise differs). The oracle reads the true flight, so it does not depend
+on the SNR and runs once. Writes ``snr.{csv,md}``, ``snr.png``, ``config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from catchsim_client.experiments import common
+
+LEVELS_DB = (20.0, 30.0, 40.0, 50.0, 60.0)
+QUICK_LEVELS_DB = (20.0, 40.0, 60.0)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment snr``."""
+    common.add_common_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Success of classical and anticipation at each SNR, the oracle once."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    base = common.load_study(cfg, cache)
+    print(common.describe(cfg, base.source))
+    common.write_config(cfg, base.dist, base.source, out)
+    model = common.cached_training(
+        cache, base.cv, base.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
+    ).model
+    strategies = common.standard_strategies(cfg, model)
+    rows = []
+    for snr in QUICK_LEVELS_DB if cfg.quick else LEVELS_DB:
+        data = common.load_study(cfg, cache, base.dist, base.source, catch_snr_db=snr)
+        methods = {k: v for k, v in strategies.items() if k != "oracle"}
+        rows += common.run_methods(data.trials, cfg, methods, snr_db=snr)
+    oracle = common.run_methods(base.trials, cfg, {"oracle": strategies["oracle"]}, snr_db="any")
+    common.plot_lines(rows, "snr_db", out / "snr.png", "trial SNR (dB)")
+    return common.finish(out, "snr", "Success against sensor SNR", rows + oracle, start)

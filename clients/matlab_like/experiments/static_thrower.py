@@ -1,0 +1,73 @@
+"""Chapter 4: generalisation with a static thrower.
+
+``catchsim experiment static_thrower --out results/static_thrower [--quick]``: a thrower
+who always stands at the same spot (3.5 m in front, on the robot's axis; release height,
+speed and aim still vary) against the varied thrower of the other studies (3 to 4 m,
++-0.5 m sideways). A network trained on each; test errors of both on both test sets, and
+catching success of both on the static trials and of the static network on the varied
+trials (does a network that saw one thrower position generalise?). The static network
+uses the layouts the varied data's sweep chose. Writes ``static_thrower.{csv,md}``,
+``config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from catchsim_client.control.strategies import AnticipationStrategy
+from catchsim_client.dataset import anticipation_arrays
+from catchsim_client.experiments import common
+from catchsim_client.predictors.mccv import release_errors
+
+STATIC = {"distance": (3.5, 3.5), "lateral": (0.0, 0.0)}
+"""The static thrower's position, m."""
+SEED_OFFSET = 100
+"""Keeps the static thrower's datasets apart from the varied ones."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment static_thrower``."""
+    common.add_common_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train on each thrower, test on both, catch on both."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    varied = common.load_study(cfg, cache)
+    print(common.describe(cfg, varied.source))
+    common.write_config(cfg, varied.dist, varied.source, out)
+    static_cfg = common.StudyConfig(**{**cfg.__dict__, "seed": cfg.seed + SEED_OFFSET})
+    static_dist = varied.dist.model_copy(update=STATIC)
+    static = common.load_study(static_cfg, cache, static_dist, f"{varied.source} + {STATIC}")
+    models = {
+        "varied": common.cached_training(
+            cache, varied.cv, varied.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
+        )
+    }
+    sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(models["varied"].best_layout.values())))}
+    models["static"] = common.cached_training(
+        cache, static.cv, static.test, "two", cfg.L, sweep, cfg.train_workers
+    )
+    rows = []
+    for thrower, data in (("static", static), ("varied", varied)):
+        X, Y = anticipation_arrays(data.test, cfg.L)
+        strategies = {
+            "classical": common.standard_strategies(cfg, models["varied"].model)["classical"]
+        }
+        for trained, training in models.items():
+            strategies[f"anticipation ({trained} net)"] = AnticipationStrategy(
+                common.FNNRelease(training.model), cfg.switch_k, cfg.L
+            )
+        strategies["oracle"] = common.standard_strategies(cfg, training.model)["oracle"]
+        for row in common.run_methods(data.trials, cfg, strategies, thrower=thrower):
+            trained = row["method"].partition("(")[2].partition(" net")[0]
+            if trained:
+                errors = release_errors(models[trained].model.predict(X), Y)
+                row["position_error_m"] = errors["position_error"]
+                row["velocity_error_mps"] = errors["velocity_error"]
+            rows.append(row)
+    return common.finish(out, "static_thrower", "Static against varied thrower", rows, start)

@@ -1,0 +1,49 @@
+"""Chapter 4: the perception-action trade-off, start and switch samples.
+
+``catchsim experiment switching --out results/switching [--quick]``: the classical
+method's start sample m (flight samples before the arm moves) and the anticipation
+method's switch sample k (flight samples before the classical fit replaces the network's
+prediction), each swept over 3 to 30 samples at 40 dB. Writes ``switching.{csv,md}``,
+``switching.png``, ``config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from catchsim_client.control.strategies import AnticipationStrategy, ClassicalStrategy
+from catchsim_client.experiments import common
+
+SAMPLES = (3, 5, 10, 15, 20, 30)
+QUICK_SAMPLES = (3, 10, 30)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment switching``."""
+    common.add_common_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Success of classical against m and of anticipation against k."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    data = common.load_study(cfg, cache)
+    print(common.describe(cfg, data.source))
+    common.write_config(cfg, data.dist, data.source, out)
+    model = common.cached_training(
+        cache, data.cv, data.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
+    ).model
+    rows = []
+    for n in QUICK_SAMPLES if cfg.quick else SAMPLES:
+        strategies = {
+            "classical (start m)": ClassicalStrategy(n),
+            "anticipation (switch k)": AnticipationStrategy(
+                common.FNNRelease(model), n, start_on=cfg.L
+            ),
+        }
+        rows += common.run_methods(data.trials, cfg, strategies, samples=n)
+    common.plot_lines(rows, "samples", out / "switching.png", "flight samples (m or k)")
+    return common.finish(out, "switching", "Success against start sample m / switch k", rows, start)

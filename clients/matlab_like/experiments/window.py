@@ -1,0 +1,49 @@
+"""Chapter 4: 20 against 30 hand samples as the network's input.
+
+``catchsim experiment window --out results/window [--quick]``: the two-network
+cross-validation sweep with L = 20 and with L = 30 phase-A samples (the anticipation
+method then starts 10 samples later), test errors and catching success at 40 dB. Writes
+``window.{csv,md}``, ``config.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from catchsim_client.control.strategies import AnticipationStrategy
+from catchsim_client.experiments import common
+
+WINDOWS = (20, 30)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment window``."""
+    common.add_common_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Release errors and anticipation success for each L."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    data = common.load_study(cfg, cache)
+    print(common.describe(cfg, data.source))
+    common.write_config(cfg, data.dist, data.source, out)
+    rows = []
+    for L in WINDOWS:
+        training = common.cached_training(
+            cache, data.cv, data.test, "two", L, cfg.sweep(), cfg.train_workers
+        )
+        strategy = AnticipationStrategy(common.FNNRelease(training.model), cfg.switch_k, L)
+        row = common.run_methods(data.trials, cfg, {"anticipation": strategy}, L=L)[0]
+        rows.append(
+            {
+                **row,
+                "layout": ", ".join(f"{k} {v}" for k, v in training.best_layout.items()),
+                "position_error_m": training.test_errors["position_error"],
+                "velocity_error_mps": training.test_errors["velocity_error"],
+            }
+        )
+    return common.finish(out, "window", "L = 20 against L = 30 hand samples", rows, start)
