@@ -389,20 +389,20 @@ def simxGetPingTime(clientID: int) -> tuple[int, float]:
 
 
 # signals --------------------------------------------------------------------------------------
-def _signal_from_state(name: str):
-    return lambda state: state["signals"].get(name)
+def _get_signal(clientID: int, name: str, opmode: int) -> tuple[int, float | int | str | None]:
+    return _read(
+        clientID,
+        opmode,
+        ("signal", name),
+        "get_signal",
+        {"name": name},
+        lambda r: r["value"],
+        lambda state: state["signals"].get(name),
+    )
 
 
 def simxGetFloatSignal(clientID: int, signalName: str, operationMode: int) -> tuple[int, float]:
-    rc, value = _read(
-        clientID,
-        operationMode,
-        ("signal", signalName),
-        "get_signal",
-        {"name": signalName},
-        lambda r: r["value"],
-        _signal_from_state(signalName),
-    )
+    rc, value = _get_signal(clientID, signalName, operationMode)
     return rc, 0.0 if value is None else float(value)
 
 
@@ -419,15 +419,7 @@ def simxClearFloatSignal(clientID: int, signalName: str, operationMode: int) -> 
 
 
 def simxGetIntegerSignal(clientID: int, signalName: str, operationMode: int) -> tuple[int, int]:
-    rc, value = _read(
-        clientID,
-        operationMode,
-        ("signal", signalName),
-        "get_signal",
-        {"name": signalName},
-        lambda r: r["value"],
-        _signal_from_state(signalName),
-    )
+    rc, value = _get_signal(clientID, signalName, operationMode)
     return rc, 0 if value is None else int(value)
 
 
