@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from catchsim_client.control.strategies import AnticipationStrategy
@@ -40,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     varied = common.load_study(cfg, cache)
     print(common.describe(cfg, varied.source))
     common.write_config(cfg, varied.dist, varied.source, out)
-    static_cfg = common.StudyConfig(**{**cfg.__dict__, "seed": cfg.seed + SEED_OFFSET})
+    static_cfg = replace(cfg, seed=cfg.seed + SEED_OFFSET)
     static_dist = varied.dist.model_copy(update=STATIC)
     static = common.load_study(static_cfg, cache, static_dist, f"{varied.source} + {STATIC}")
     models = {
@@ -52,17 +53,20 @@ def run(args: argparse.Namespace) -> int:
     models["static"] = common.cached_training(
         cache, static.cv, static.test, "two", cfg.L, sweep, cfg.train_workers
     )
+    base = common.standard_strategies(cfg, models["varied"].model)
+    strategies = {
+        "classical": base["classical"],
+        **{
+            f"anticipation ({name} net)": AnticipationStrategy(
+                common.FNNRelease(training.model), cfg.switch_k, cfg.L
+            )
+            for name, training in models.items()
+        },
+        "oracle": base["oracle"],
+    }
     rows = []
     for thrower, data in (("static", static), ("varied", varied)):
         X, Y = anticipation_arrays(data.test, cfg.L)
-        strategies = {
-            "classical": common.standard_strategies(cfg, models["varied"].model)["classical"]
-        }
-        for trained, training in models.items():
-            strategies[f"anticipation ({trained} net)"] = AnticipationStrategy(
-                common.FNNRelease(training.model), cfg.switch_k, cfg.L
-            )
-        strategies["oracle"] = common.standard_strategies(cfg, training.model)["oracle"]
         for row in common.run_methods(data.trials, cfg, strategies, thrower=thrower):
             trained = row["method"].partition("(")[2].partition(" net")[0]
             if trained:
