@@ -34,7 +34,14 @@ def test_same_seed_and_commands_give_identical_observations(zclient, hclient) ->
 
 def test_every_command_is_served_on_both_transports(server, zclient) -> None:
     names = sorted(load_builtin_commands())
+    assert httpx.get(f"{server.http_url}/docs", trust_env=False).status_code == 200
+    assert httpx.get(f"{server.http_url}/health", trust_env=False).json()["status"] == "ok"
     openapi = httpx.get(f"{server.http_url}/openapi.json", trust_env=False).json()
+    step = openapi["paths"]["/v1/step"]["post"]
+    assert step["requestBody"]["content"]["application/json"]["schema"]["$ref"].endswith(
+        "StepRequest"
+    )
+    assert "404" in step["responses"] and "StepResponse" in openapi["components"]["schemas"]
     assert (
         sorted(
             p.removeprefix("/v1/")

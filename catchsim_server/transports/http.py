@@ -25,7 +25,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.requests import Request as HttpRequest
 
 from catchsim_server import __version__
-from catchsim_server.errors import CommandError
+from catchsim_server.errors import HTTP_STATUS, CommandError
 from catchsim_server.registry import MAX_PAYLOAD_BYTES, REGISTRY, CallMeta, Command, prepare
 from catchsim_server.service import Service
 
@@ -139,6 +139,8 @@ def create_app(service: Service) -> FastAPI:
 
 
 def _add_route(app: FastAPI, service: Service, cmd: Command) -> None:
+    # A plain Starlette route: FastAPI's parameter machinery would add tens of microseconds
+    # per call for a body that prepare() validates anyway; the OpenAPI entry is built below.
     async def endpoint(request: HttpRequest) -> Response:
         try:
             raw = await _read_body(request) if request.method == "POST" else b""
@@ -150,65 +152,69 @@ def _add_route(app: FastAPI, service: Service, cmd: Command) -> None:
         return Response(body, status_code=status, media_type="application/json")
 
     methods = ["POST", "GET"] if cmd.get else ["POST"]
-    app.add_api_route(
-        f"/v1/{cmd.name}",
-        endpoint,
-        methods=methods,
-        name=cmd.name,
-        summary=cmd.summary,
-        response_model=cmd.response,
-        tags=["control" if cmd.control else "read"],
+    app.add_route(
+        f"/v1/{cmd.name}", endpoint, methods=methods, name=cmd.name, include_in_schema=False
     )
 
 
+ERROR_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "properties": {
+        "error": {
+            "type": "object",
+            "properties": {
+                "code": {"type": "string", "enum": list(HTTP_STATUS)},
+                "message": {"type": "string"},
+                "field": {"type": ["string", "null"]},
+            },
+        }
+    },
+}
+
+
+def _component(model: type, components: dict[str, Any]) -> dict[str, str]:
+    schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+    components.update(schema.pop("$defs", {}))
+    components[model.__name__] = schema
+    return {"$ref": f"#/components/schemas/{model.__name__}"}
+
+
 def _openapi(app: FastAPI) -> dict[str, Any]:
-    """OpenAPI with each command's request model as its JSON body and the error schema."""
+    """OpenAPI: one path per registry command, its request and response models, the errors."""
     if app.openapi_schema:
         return app.openapi_schema
     schema = get_openapi(
         title=app.title, version=app.version, description=app.description, routes=app.routes
     )
     components = schema.setdefault("components", {}).setdefault("schemas", {})
-    components["Error"] = {
-        "type": "object",
-        "properties": {
-            "error": {
-                "type": "object",
-                "properties": {
-                    "code": {
-                        "type": "string",
-                        "enum": [
-                            "invalid_argument",
-                            "not_found",
-                            "failed_precondition",
-                            "unauthenticated",
-                            "permission_denied",
-                            "internal",
-                        ],
-                    },
-                    "message": {"type": "string"},
-                    "field": {"type": ["string", "null"]},
-                },
-            }
-        },
-    }
+    components["Error"] = ERROR_SCHEMA
+    error = {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}}
     for cmd in REGISTRY.values():
-        model = cmd.request.model_json_schema(ref_template="#/components/schemas/{model}")
-        components.update(model.pop("$defs", {}))
-        components[cmd.request.__name__] = model
-        post = schema["paths"][f"/v1/{cmd.name}"]["post"]
-        post["requestBody"] = {
-            "required": False,
-            "content": {
-                "application/json": {
-                    "schema": {"$ref": f"#/components/schemas/{cmd.request.__name__}"}
-                }
+        operation = {
+            "summary": cmd.summary,
+            "operationId": cmd.name,
+            "tags": ["control" if cmd.control else "read"],
+            "requestBody": {
+                "required": False,
+                "content": {"application/json": {"schema": _component(cmd.request, components)}},
+            },
+            "responses": {
+                "200": {
+                    "description": "the response",
+                    "content": {
+                        "application/json": {"schema": _component(cmd.response, components)}
+                    },
+                },
+                **{
+                    str(status): {"description": code, **error}
+                    for code, status in HTTP_STATUS.items()
+                },
             },
         }
-        for code in ("400", "401", "403", "404", "409", "500"):
-            post.setdefault("responses", {})[code] = {
-                "description": "error",
-                "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}},
-            }
+        path = {"post": operation}
+        if cmd.get:
+            path["get"] = {k: v for k, v in operation.items() if k != "requestBody"}
+            path["get"]["operationId"] = f"{cmd.name}_get"
+        schema["paths"][f"/v1/{cmd.name}"] = path
     app.openapi_schema = schema
     return schema
