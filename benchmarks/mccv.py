@@ -22,26 +22,31 @@ import torch
 from catchsim_client.dataset import anticipation_arrays, generate
 from catchsim_client.predictors.fnn import MinMax, flatten_inputs
 from catchsim_client.predictors.mccv import run_mccv
-from catchsim_client.predictors.training import nguyen_widrow, train
+from catchsim_client.predictors.training import (
+    batch_data,
+    nguyen_widrow,
+    parameter_counts,
+    select_data,
+    train,
+)
 
 
 def subset_data(
-    X: np.ndarray, Y: np.ndarray, networks: int, dtype: torch.dtype, seed: int
+    X: np.ndarray, Y: np.ndarray, networks: int, neurons: int, dtype: torch.dtype, seed: int
 ) -> dict[str, torch.Tensor]:
-    """Position networks on ``networks`` random 75/25 splits, scaled per split."""
+    """Position networks of ``neurons`` neurons on ``networks`` random 75/25 splits."""
     rng = np.random.default_rng(seed)
     Xf = flatten_inputs(X)
-    parts: dict[str, list[np.ndarray]] = {"X_train": [], "T_train": [], "X_val": [], "T_val": []}
-    for _ in range(networks):
-        p = rng.permutation(len(Xf))
-        tr, va = np.split(p, [int(0.75 * len(p))])
-        xs, ys = MinMax.fit(Xf[tr]), MinMax.fit(Y[tr, :3])
-        parts["X_train"].append(xs.transform(Xf[tr]))
-        parts["T_train"].append(ys.transform(Y[tr, :3]))
-        parts["X_val"].append(xs.transform(Xf[va]))
-        parts["T_val"].append(ys.transform(Y[va, :3]))
-    data = {k: torch.tensor(np.stack(v), dtype=dtype) for k, v in parts.items()}
-    data["mask"] = torch.ones(networks, 3, dtype=dtype)
+    train_rows = np.zeros((networks, len(Xf)), dtype=bool)
+    targets, scales = [], []
+    for b in range(networks):
+        tr = rng.permutation(len(Xf))[: int(0.75 * len(Xf))]
+        train_rows[b, tr] = True
+        scales.append(MinMax.fit(Xf[tr]))
+        targets.append(MinMax.fit(Y[tr, :3]).transform(Y[:, :3]))
+    outputs = np.full(networks, 3)
+    data = batch_data(Xf, np.stack(targets), train_rows, ~train_rows, scales, outputs, dtype)
+    data["n_params"] = parameter_counts(np.full(networks, neurons), outputs, Xf.shape[1])
     return data
 
 
@@ -50,10 +55,11 @@ def speedup(
 ) -> dict[str, float]:
     """Batched training of ``networks`` nets against a Python loop over single nets.
 
-    Patience is set above ``iters`` so both runs do exactly ``iters`` epochs per network.
+    The loop trains one network at a time through the same :func:`train` (B = 1), so
+    both runs use the same SCG and stopping code. Patience is set above ``iters`` so both
+    do exactly ``iters`` epochs per network.
     """
-    data = subset_data(X, Y, networks, dtype, seed=11)
-    data["n_params"] = torch.full((networks,), neurons * 121 + 3 * (neurons + 1))
+    data = subset_data(X, Y, networks, neurons, dtype, seed=11)
     init = nguyen_widrow(
         np.random.default_rng(5), np.full(networks, neurons), np.full(networks, 3), 120
     )
@@ -66,7 +72,7 @@ def speedup(
     singles = [
         train(
             {k: v[b : b + 1] for k, v in init.items()},
-            {k: v[b : b + 1] for k, v in data.items()},
+            select_data(data, torch.tensor([b])),
             **options,
         )
         for b in range(networks)

@@ -8,7 +8,15 @@ from catchsim_client.predictors.fnn import ARCHETYPES, MinMax, NumpyFNN, flatten
 from catchsim_client.predictors.mccv import release_errors, run_mccv
 from catchsim_client.predictors.model_io import load_model, save_model
 from catchsim_client.predictors.scg import BatchedSCG
-from catchsim_client.predictors.training import BatchedMLP, MLPLine, nguyen_widrow, train
+from catchsim_client.predictors.training import (
+    BatchedMLP,
+    MLPLine,
+    batch_data,
+    nguyen_widrow,
+    parameter_counts,
+    select_data,
+    train,
+)
 
 
 def test_minmax_maps_training_range_to_unit_interval():
@@ -32,66 +40,120 @@ def _weights(neurons, outputs, n_in=5, seed=0):
     return nguyen_widrow(rng, np.asarray(neurons), np.asarray(outputs), n_in)
 
 
-def test_hand_gradient_matches_autograd_with_padding():
-    weights = _weights([3, 2], [2, 1])
-    model = BatchedMLP(weights, torch.float64)
-    X = torch.randn(2, 7, 5, dtype=torch.float64)
-    T = torch.randn(2, 7, 2, dtype=torch.float64)
-    mask = torch.tensor([[1.0, 1.0], [1.0, 0.0]], dtype=torch.float64)
-    loss = model.loss_and_grad(X, T, mask)
-    hand = [p.grad.clone() for p in model.params]
-    W1, b1, W2, b2 = (p.detach().clone().requires_grad_(True) for p in model.params)
-    Y = torch.tanh(X @ W1.transpose(1, 2) + b1[:, None]) @ W2.transpose(1, 2) + b2[:, None]
-    auto_loss = (((Y - T) * mask[:, None]) ** 2).sum((1, 2)) / (7 * mask.sum(1))
-    auto_loss.sum().backward()
-    torch.testing.assert_close(loss, auto_loss.detach())
-    for h, a in zip(hand, (W1.grad, b1.grad, W2.grad, b2.grad), strict=True):
-        torch.testing.assert_close(h, a)
-    # Padded units and outputs get exactly zero gradient, so they stay at zero.
-    assert torch.all(hand[0][1, 2] == 0) and torch.all(hand[2][1, 1] == 0)
-
-
 def _regression(n, seed):
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1, 1, (n, 5))
     y = np.column_stack([np.tanh(x @ [1.0, -0.5, 0.3, 0.0, 0.2]), x[:, 0] * 0.5])
-    return torch.tensor(x), torch.tensor(y)
+    return x, y
+
+
+def _folds(x, y, outputs, seed, n_train):
+    """Per-network random splits of shared rows, each scaled on its own training rows.
+
+    Returns the :func:`batch_data` tensors (float64) and, per network, its own scaled
+    inputs, targets and split, the plain formulation the shared-row path must reproduce.
+    """
+    rng = np.random.default_rng(seed)
+    B, n_out = len(outputs), max(outputs)
+    train_rows = np.zeros((B, len(x)), dtype=bool)
+    targets = np.zeros((B, len(x), n_out))
+    x_scales, plain = [], []
+    for b, o in enumerate(outputs):
+        rows = rng.permutation(len(x))[:n_train]
+        train_rows[b, rows] = True
+        x_scales.append(MinMax.fit(x[rows]))
+        cols = [(b + k) % y.shape[1] for k in range(o)]
+        targets[b, :, :o] = MinMax.fit(y[rows][:, cols]).transform(y[:, cols])
+        plain.append((x_scales[b].transform(x), targets[b, :, :o], train_rows[b]))
+    data = batch_data(x, targets, train_rows, ~train_rows, x_scales, outputs, torch.float64)
+    return data, plain
+
+
+def _plain_loss(params, b, plain, rows):
+    """Network b's MSE on its own scaled inputs, by autograd-friendly torch operations."""
+    x, t, train_rows = plain[b]
+    keep = train_rows if rows == "train" else ~train_rows
+    W1, b1, W2, b2 = params
+    o = t.shape[1]
+    X = torch.tensor(x[keep])
+    Y = torch.tanh(X @ W1[b].T + b1[b]) @ W2[b, :o].T + b2[b, :o]
+    return ((Y - torch.tensor(t[keep])) ** 2).mean()
+
+
+def test_hand_gradient_matches_autograd_with_padding():
+    x, y = _regression(9, 0)
+    data, plain = _folds(x, y, [2, 1], seed=1, n_train=7)
+    model = BatchedMLP(_weights([3, 2], [2, 1]), torch.float64)
+    loss = model.loss_and_grad(data)
+    hand = [p.grad.clone() for p in model.params]
+    params = [p.detach().clone().requires_grad_(True) for p in model.params]
+    auto_loss = torch.stack([_plain_loss(params, b, plain, "train") for b in range(2)])
+    auto_loss.sum().backward()
+    torch.testing.assert_close(loss, auto_loss.detach())
+    for h, a in zip(hand, params, strict=True):
+        torch.testing.assert_close(h, a.grad)
+    # Padded units and outputs get exactly zero gradient, so they stay at zero.
+    assert torch.all(hand[0][1, 2] == 0) and torch.all(hand[2][1, 1] == 0)
+    val = torch.stack([_plain_loss(params, b, plain, "val") for b in range(2)])
+    torch.testing.assert_close(model.mse(data)[1], val.detach())
 
 
 def test_train_fits_a_known_function_and_keeps_best_weights():
-    x, y = _regression(200, 1)
-    xv, yv = _regression(80, 2)
-    data = {
-        "X_train": x.expand(3, -1, -1).contiguous(),
-        "T_train": y.expand(3, -1, -1).contiguous(),
-        "X_val": xv.expand(3, -1, -1).contiguous(),
-        "T_val": yv.expand(3, -1, -1).contiguous(),
-        "mask": torch.ones(3, 2, dtype=torch.float64),
-        "n_params": torch.tensor([6 * 4 + 2 * 5] * 3),
-    }
-    weights = _weights([4, 4, 4], [2, 2, 2], seed=3)
-    result = train(weights, data, max_iter=300, patience=20)
+    x, y = _regression(280, 1)
+    data, _ = _folds(x, y, [2, 2, 2], seed=2, n_train=200)
+    data["n_params"] = parameter_counts(np.array([4, 4, 4]), np.array([2, 2, 2]), 5)
+    result = train(_weights([4, 4, 4], [2, 2, 2], seed=3), data, max_iter=300, patience=20)
     assert np.all(result.best_val < 1e-3)
-    model = BatchedMLP(result.weights, torch.float64)
-    val = model.mse(data["X_val"], data["T_val"], data["mask"]).numpy()
+    val = BatchedMLP(result.weights, torch.float64).mse(data)[1].numpy()
     np.testing.assert_allclose(val, result.best_val, rtol=1e-10)
     assert set(result.stop) <= {"validation", "max_iter", "min_grad"}
 
 
 def test_patience_stops_each_network_on_its_own():
-    x, y = _regression(30, 4)
-    xv, yv = _regression(30, 5)
-    data = {
-        "X_train": torch.stack([x, x]),
-        "T_train": torch.stack([y, y]),
-        "X_val": torch.stack([xv, xv + 3.0]),
-        "T_val": torch.stack([yv, yv]),
-        "mask": torch.ones(2, 2, dtype=torch.float64),
-        "n_params": torch.tensor([102, 102]),
-    }
+    x, y = _regression(60, 4)
+    data, _ = _folds(x, y, [2, 2], seed=5, n_train=30)
+    # Network 1's validation targets are off by 3, so fitting its training rows makes
+    # its validation error rise.
+    data["T"][1] += 3.0 * (data["w_val"][1] > 0)
+    data["n_params"] = parameter_counts(np.array([15, 15]), np.array([2, 2]), 5)
     result = train(_weights([15, 15], [2, 2], seed=6), data, max_iter=400, patience=10)
     assert result.epochs[1] < 400 and result.stop[1] == "validation"
     assert result.epochs[1] - result.best_epoch[1] == 10
+
+
+@pytest.mark.parametrize(
+    ("neurons", "outputs", "rtol"),
+    [
+        # One layout: the shared-row GEMMs give each network its lone result exactly.
+        ([4, 4, 4, 4, 4], [2, 2, 2, 2, 2], 1e-12),
+        # Mixed layouts, zero-padded: rounding differs with the padded shapes.
+        ([6, 3, 5, 2, 4], [2, 1, 2, 2, 1], 1e-6),
+    ],
+)
+def test_shared_rows_train_like_networks_one_at_a_time(neurons, outputs, rtol):
+    # Different splits and scalings in one batch, stopping at different epochs (so the
+    # batch is compacted), against each network trained alone (B = 1).
+    x, y = _regression(120, 12)
+    y = y + np.random.default_rng(3).normal(0, 0.1, y.shape)
+    neurons, outputs = np.array(neurons), np.array(outputs)
+    data, _ = _folds(x, y, outputs, seed=13, n_train=90)
+    data["n_params"] = parameter_counts(neurons, outputs, 5)
+    weights = _weights(neurons, outputs, seed=14)
+    options = {"max_iter": 400, "patience": 15}
+    together = train(weights, data, **options)
+    assert len(set(together.epochs)) > 1
+    for b, (h, o) in enumerate(zip(neurons, outputs, strict=True)):
+        one = {"W1": weights["W1"][b : b + 1, :h], "b1": weights["b1"][b : b + 1, :h]}
+        one |= {"W2": weights["W2"][b : b + 1, :o, :h], "b2": weights["b2"][b : b + 1, :o]}
+        single = select_data(data, torch.tensor([b]))
+        single |= {k: single[k][:, :o] for k in ("T", "w_train", "w_val", "mask")}
+        alone = train(one, single, **options)
+        assert alone.epochs[0] == together.epochs[b]
+        assert alone.best_epoch[0] == together.best_epoch[b]
+        np.testing.assert_allclose(alone.best_val[0], together.best_val[b], rtol=rtol)
+        for name, real in (("W1", (slice(h),)), ("W2", (slice(o), slice(h)))):
+            got = together.weights[name][(b, *real)]
+            np.testing.assert_allclose(alone.weights[name][0], got, rtol=0, atol=100 * rtol)
 
 
 def _throws(n, seed):
@@ -138,26 +200,31 @@ def test_numpy_fnn_needs_all_outputs():
         NumpyFNN([])
 
 
-def test_line_search_shortcut_matches_full_evaluations():
-    x, y = _regression(60, 9)
-    xv, yv = _regression(20, 10)
-    data = {
-        "X_train": torch.stack([x, x]),
-        "T_train": torch.stack([y, y[:, [1, 0]]]),
-        "X_val": torch.stack([xv, xv]),
-        "T_val": torch.stack([yv, yv[:, [1, 0]]]),
-        "mask": torch.tensor([[1.0, 1.0], [1.0, 0.0]], dtype=torch.float64),
-    }
+def test_line_search_shortcut_matches_plain_per_network_training():
+    # The reference is the plain formulation: each network on its own scaled inputs,
+    # autograd gradients and full evaluations at both SCG trial points.
+    x, y = _regression(80, 9)
+    data, plain = _folds(x, y, [2, 1], seed=10, n_train=60)
     weights = _weights([4, 3], [2, 1], seed=11)
-    full, fast = BatchedMLP(weights, torch.float64), BatchedMLP(weights, torch.float64)
-    opt_full, opt_fast = BatchedSCG(full.params), BatchedSCG(fast.params)
+    full = [torch.tensor(weights[k], requires_grad=True) for k in BatchedMLP.NAMES]
+    fast = BatchedMLP(weights, torch.float64)
+    opt_full, opt_fast = BatchedSCG(full), BatchedSCG(fast.params)
     line = MLPLine(fast, data, refresh=7)
+
+    def closure():
+        for p in full:
+            p.grad = None
+        loss = torch.stack([_plain_loss(full, b, plain, "train") for b in range(2)])
+        loss.sum().backward()
+        return loss.detach()
+
     # Finite-difference curvature amplifies rounding, so compare a short run loosely;
     # a wrong shortcut would differ at the first digit.
     for _ in range(15):
-        opt_full.step(lambda: full.loss_and_grad(data["X_train"], data["T_train"], data["mask"]))
+        opt_full.step(closure)
         opt_fast.step_line(line)
-    for a, b in zip(full.params, fast.params, strict=True):
+    for a, b in zip(full, fast.params, strict=True):
         torch.testing.assert_close(a.detach(), b.detach(), rtol=1e-5, atol=1e-7)
-    val = fast.mse(data["X_val"], data["T_val"], data["mask"])
-    torch.testing.assert_close(line.val, val, rtol=1e-9, atol=1e-12)
+    val = torch.stack([_plain_loss(full, b, plain, "val") for b in range(2)]).detach()
+    torch.testing.assert_close(line.val, val, rtol=1e-5, atol=1e-9)
+    torch.testing.assert_close(line.val, fast.mse(data)[1], rtol=1e-9, atol=1e-12)

@@ -38,7 +38,15 @@ from .fnn import (
     Subnet,
     flatten_inputs,
 )
-from .training import TrainResult, nguyen_widrow, train
+from .training import (
+    Data,
+    TrainResult,
+    batch_data,
+    nguyen_widrow,
+    parameter_counts,
+    select_data,
+    train,
+)
 
 
 def data_hash(X: NDArray, Y: NDArray) -> str:
@@ -144,29 +152,22 @@ def _folds(rng: np.random.Generator, n: int, folds: int, train_fraction: float) 
     return np.stack([rng.permutation(n) for _ in range(folds)]), n_train
 
 
-def _train_task(task: tuple, shared: dict, mask: torch.Tensor, options: dict, threads: int):
+def _train_task(init: dict[str, NDArray], data: Data, options: dict, threads: int) -> TrainResult:
     torch.set_num_threads(threads)
-    _, per_net, outs, init, n_params = task
-    repeat = len(per_net) // len(mask)
-    data = {k: v.repeat(repeat, 1, 1) for k, v in shared.items()}
-    data["mask"] = mask.repeat(repeat, 1)
-    data["n_params"] = torch.tensor(n_params)
     return train(init, data, **options)
 
 
 def _train_all(
-    tasks: list[tuple], shared: dict, mask: torch.Tensor, options: dict, workers: int, threads: int
+    tasks: list[tuple[dict[str, NDArray], Data]], options: dict, workers: int, threads: int
 ) -> list[TrainResult]:
-    """Train every layout batch, in this process or in ``workers`` spawned ones."""
+    """Train every layout batch ``(initial weights, data)``, here or in ``workers`` processes."""
     if workers <= 1:
-        return [_train_task(t, shared, mask, options, threads) for t in tasks]
+        return [_train_task(init, data, options, threads) for init, data in tasks]
     # The widest layouts go first so the last batches to finish are the cheap ones.
-    order = sorted(range(len(tasks)), key=lambda i: -int(tasks[i][1].max()))
+    order = sorted(range(len(tasks)), key=lambda i: -tasks[i][0]["W1"].shape[1])
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
-        futures = {
-            i: pool.submit(_train_task, tasks[i], shared, mask, options, threads) for i in order
-        }
+        futures = {i: pool.submit(_train_task, *tasks[i], options, threads) for i in order}
         return [futures[i].result() for i in range(len(tasks))]
 
 
@@ -231,40 +232,34 @@ def run_mccv(
     y_scales = [MinMax.fit(Y_cv[p[:n_train]]) for p in perms]
     S, n_out, n_in = len(arch.subnets), arch.max_outputs, Xc.shape[1]
     outputs = np.array([len(cols) for _, cols in arch.subnets] * folds)
-
-    def fold_tensors(rows: slice) -> tuple[torch.Tensor, torch.Tensor]:
-        xs, ts = [], []
-        for f, p in enumerate(perms):
-            idx = p[rows]
-            x = x_scales[f].transform(Xc[idx])
-            y = y_scales[f].transform(Y_cv[idx])
-            for _, cols in arch.subnets:
-                t = np.zeros((len(idx), n_out))
-                t[:, : len(cols)] = y[:, cols]
-                xs.append(x)
-                ts.append(t)
-        return torch.tensor(np.stack(xs), dtype=dtype), torch.tensor(np.stack(ts), dtype=dtype)
-
-    X_train, T_train = fold_tensors(slice(0, n_train))
-    X_val, T_val = fold_tensors(slice(n_train, None))
-    mask = torch.tensor(np.arange(n_out)[None, :] < outputs[:, None], dtype=dtype)
+    # Network b = f S + s is fold f's sub-network s; every network sees all N rows.
+    targets = np.zeros((S * folds, len(Xc), n_out))
+    train_rows = np.zeros((S * folds, len(Xc)), dtype=bool)
+    for f, p in enumerate(perms):
+        y = y_scales[f].transform(Y_cv)
+        for s, (_, cols) in enumerate(arch.subnets):
+            targets[f * S + s, :, : len(cols)] = y[:, cols]
+            train_rows[f * S + s, p[:n_train]] = True
+    net_scales = [x_scales[f] for f in range(folds) for _ in range(S)]
 
     shape = (len(neurons), S, folds)
     val_mse, epochs, best_epoch = np.zeros(shape), np.zeros(shape, int), np.zeros(shape, int)
     weights_of: dict[tuple[int, int, int], dict[str, NDArray]] = {}
-    tasks = []
+    tasks, groups = [], []
+    fold_data = batch_data(Xc, targets, train_rows, ~train_rows, net_scales, outputs, dtype)
     for first in range(0, len(neurons), layouts_per_batch):
         group = neurons[first : first + layouts_per_batch]
         per_net = np.repeat(group, S * folds)
         outs = np.tile(outputs, len(group))
         init = nguyen_widrow(rng, per_net, outs, n_in)
-        n_params = per_net * (n_in + 1) + outs * (per_net + 1)
-        tasks.append((first, per_net, outs, init, n_params))
-    shared = {"X_train": X_train, "T_train": T_train, "X_val": X_val, "T_val": T_val}
+        data = select_data(fold_data, torch.arange(S * folds).repeat(len(group)))
+        data["n_params"] = parameter_counts(per_net, outs, n_in)
+        tasks.append((init, data))
+        groups.append((first, per_net, outs))
     options = {"max_iter": max_iter, "patience": patience, "optimizer": optimizer}
     start = time.perf_counter()
-    for (first, per_net, outs, _, _), result in zip(
-        tasks, _train_all(tasks, shared, mask, options, workers, threads), strict=True
+    for (first, per_net, outs), result in zip(
+        groups, _train_all(tasks, options, workers, threads), strict=True
     ):
         for b in range(len(per_net)):
             g, rest = divmod(b, S * folds)

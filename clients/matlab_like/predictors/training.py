@@ -1,11 +1,20 @@
 """Training many small tanh-linear networks at once, with per-network early stopping.
 
-B independent networks are stacked into weight tensors with a leading batch axis and
-evaluated with ``torch.baddbmm``; the loss that the optimiser sees is the sum of the B
-networks' losses, so every gradient row is one network's own gradient. Networks with fewer
-hidden neurons or outputs than the batch's widest are zero-padded: a padded unit has zero
-input and output weights, hence tanh(0) = 0 activations and exactly zero gradients, so it
-stays zero and the network behaves as its own smaller layout.
+Every network of a cross-validation sweep sees the same N input rows (the fold only decides
+which rows train and which validate), so the networks share one input matrix ``X (N, n_in)``
+and differ by per-network row masks, per-network targets and a per-network affine input
+map (each fold's ``mapminmax``, expressed relative to the shared scaling). The map is folded
+into the input weights, so the hidden pre-activations of all B networks are one large GEMM
+``(B H, n_in) @ (n_in, N)`` and their input-weight gradients another, ``(B H, N) @ (N,
+n_in)``; large GEMMs run near peak where B small batched products do not. Activations are
+laid out ``(B, H, N)`` with the rows innermost, so the elementwise work streams through
+memory and the small output layer (O = 1 to 6) is a ``bmm`` over the B networks.
+
+The loss that the optimiser sees is the sum of the B networks' training MSEs, so every
+gradient row is one network's own gradient. Networks with fewer hidden neurons or outputs
+than the batch's widest are zero-padded: a padded unit has zero input and output weights,
+hence tanh(0) = 0 activations and exactly zero gradients, so it stays zero and the network
+behaves as its own smaller layout.
 
 Gradients are written by hand (one hidden layer) rather than by autograd: it skips the
 input gradient and the graph bookkeeping, which is most of the cost at these sizes.
@@ -13,6 +22,7 @@ input gradient and the graph bookkeeping, which is most of the cost at these siz
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,10 +30,13 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor
 
+from .fnn import MinMax
 from .scg import BatchedSCG
 
 OPTIMIZERS = ("scg", "adam", "lbfgs")
 STOP_REASONS = ("running", "validation", "max_iter", "min_grad")
+Data = dict[str, Tensor]
+"""Training data of a batch, see :func:`batch_data`."""
 
 
 def nguyen_widrow(
@@ -37,9 +50,17 @@ def nguyen_widrow(
 
     Parameters
     ----------
+    rng : numpy.random.Generator
     neurons, outputs : ndarray of int, shape (B,)
         Hidden neurons and outputs of each network.
     n_in : int
+        Inputs per network.
+
+    Returns
+    -------
+    dict of ndarray
+        ``W1 (B, H, n_in)``, ``b1 (B, H)``, ``W2 (B, O, H)``, ``b2 (B, O)`` with H and O
+        the largest neuron and output counts.
     """
     B, H, n_out = len(neurons), int(neurons.max()), int(outputs.max())
     W1, b1 = np.zeros((B, H, n_in)), np.zeros((B, H))
@@ -56,13 +77,123 @@ def nguyen_widrow(
     return {"W1": W1, "b1": b1, "W2": W2, "b2": b2}
 
 
+def batch_data(
+    X: NDArray[np.float64],
+    targets: NDArray[np.float64],
+    train_rows: NDArray[np.bool_],
+    val_rows: NDArray[np.bool_],
+    x_scales: Sequence[MinMax],
+    outputs: NDArray[np.int64],
+    dtype: torch.dtype,
+) -> Data:
+    """Tensors :func:`train` needs for B networks that share their input rows.
+
+    Parameters
+    ----------
+    X : ndarray, shape (N, n_in)
+        Unscaled inputs, the same rows for every network.
+    targets : ndarray, shape (B, N, O)
+        Each network's targets, already in its own output scaling; columns past
+        ``outputs[b]`` are padding (any value).
+    train_rows, val_rows : ndarray of bool, shape (B, N)
+        Each network's training and validation rows (disjoint).
+    x_scales : sequence of MinMax, length B
+        Each network's input scaling (fitted on its training rows).
+    outputs : ndarray of int, shape (B,)
+        Real outputs of each network.
+    dtype : torch.dtype
+        Training precision.
+
+    Returns
+    -------
+    dict of Tensor
+        ``X (N, n_in)`` and ``XT (n_in, N)``: X scaled by ``mapminmax`` over all N rows.
+        ``gain, offset (B, n_in)``: network b's inputs are ``gain[b] * X + offset[b]``.
+        ``T (B, O, N)``: targets. ``w_train, w_val (B, O, N)``: loss weights, 1 / (rows x
+        outputs) on a network's real outputs and split rows, else 0. ``mask (B, O)``: 1 on
+        real outputs. :func:`train` also needs ``n_params``, see :func:`parameter_counts`.
+    """
+    common = MinMax.fit(X)
+    # Composing the two affine maps in float64 keeps each fold's scaling exact up to the
+    # training precision; the shared scaling keeps X (and so the GEMMs) well conditioned.
+    gain = np.stack([s.gain / common.gain for s in x_scales])
+    offset = np.stack([s.offset - s.gain * common.offset / common.gain for s in x_scales])
+    n_out = targets.shape[2]
+    mask = (np.arange(n_out)[None, :] < np.asarray(outputs)[:, None]).astype(float)
+
+    def weights(rows: NDArray[np.bool_]) -> NDArray[np.float64]:
+        per_row = rows / (rows.sum(1, keepdims=True) * mask.sum(1, keepdims=True))
+        return mask[:, :, None] * per_row[:, None, :]
+
+    Xs = common.transform(X)
+    arrays = {
+        "X": Xs,
+        "XT": np.ascontiguousarray(Xs.T),
+        "gain": gain,
+        "offset": offset,
+        "T": np.ascontiguousarray(np.asarray(targets).transpose(0, 2, 1)),
+        "w_train": weights(np.asarray(train_rows)),
+        "w_val": weights(np.asarray(val_rows)),
+        "mask": mask,
+    }
+    return {k: torch.tensor(v, dtype=dtype) for k, v in arrays.items()}
+
+
+def parameter_counts(neurons: NDArray[np.int64], outputs: NDArray[np.int64], n_in: int) -> Tensor:
+    """Real parameters of each network, shape (B,): SCG's restart period (``numel(X)``)."""
+    neurons, outputs = np.asarray(neurons), np.asarray(outputs)
+    return torch.tensor(neurons * (n_in + 1) + outputs * (neurons + 1))
+
+
+def select_data(data: Data, index: Tensor) -> Data:
+    """The networks ``index`` (1-D long) of a batch; the shared inputs stay shared."""
+    return {k: v if k in SHARED else v[index] for k, v in data.items()}
+
+
+SHARED = ("X", "XT")
+"""Keys of :func:`batch_data` without a batch axis."""
+
+
+def _hidden(data: Data, W1: Tensor, b1: Tensor) -> Tensor:
+    """Pre-activations ``(B, H, N)`` of input weights ``W1 (B, H, n_in)``, ``b1 (B, H)``.
+
+    Also the hidden layer's directional derivative, given a direction's input weights.
+    """
+    B, H, n_in = W1.shape
+    gain, offset = data["gain"], data["offset"]
+    bias = torch.baddbmm(b1.unsqueeze(2), W1, offset.unsqueeze(2))
+    folded = (W1 * gain.unsqueeze(1)).view(B * H, n_in)
+    return torch.addmm(bias.view(B * H, 1), folded, data["XT"]).view(B, H, -1)
+
+
+def _input_grad(data: Data, dA: Tensor) -> tuple[Tensor, Tensor]:
+    """Gradients of W1 and b1 from the pre-activation gradients ``dA (B, H, N)``."""
+    B, H, N = dA.shape
+    db1 = dA.sum(2)
+    raw = torch.mm(dA.view(B * H, N), data["X"]).view(B, H, -1)
+    dW1 = raw.mul_(data["gain"].unsqueeze(1)).addcmul_(
+        db1.unsqueeze(2), data["offset"].unsqueeze(1)
+    )
+    return dW1, db1
+
+
+def _output(data: Data, Z: Tensor, W2: Tensor, b2: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Training loss (B,), validation loss (B,) and training dE/dY (B, O, N) at Z."""
+    err = torch.baddbmm(b2.unsqueeze(2), W2, Z).sub_(data["T"])
+    sq = err.square()
+    train_loss = (sq * data["w_train"]).sum((1, 2))
+    val_loss = (sq.mul_(data["w_val"])).sum((1, 2))
+    return train_loss, val_loss, err.mul_(data["w_train"]).mul_(2.0)
+
+
 class BatchedMLP:
-    """B one-hidden-layer networks ``y = W2 tanh(W1 x + b1) + b2``.
+    """B one-hidden-layer networks ``y = W2 tanh(W1 x + b1) + b2`` on shared input rows.
 
     Parameters
     ----------
     weights : dict of ndarray
-        ``W1 (B, H, n_in)``, ``b1 (B, H)``, ``W2 (B, O, H)``, ``b2 (B, O)``.
+        ``W1 (B, H, n_in)``, ``b1 (B, H)``, ``W2 (B, O, H)``, ``b2 (B, O)``, in each
+        network's own input and output scaling.
     dtype : torch.dtype
     """
 
@@ -78,139 +209,119 @@ class BatchedMLP:
         return self.params[0].shape[0]
 
     def select(self, index: Tensor) -> None:
+        """Keep only the networks ``index`` (1-D long)."""
         for p in self.params:
             p.data = p.data[index]
 
-    def forward(self, X: Tensor) -> tuple[Tensor, Tensor]:
-        """Hidden activations (B, N, H) and outputs (B, N, O) for inputs ``X (B, N, n_in)``."""
-        W1, b1, W2, b2 = (p.detach() for p in self.params)
-        Z = torch.baddbmm(b1.unsqueeze(1), X, W1.transpose(1, 2)).tanh_()
-        return Z, torch.baddbmm(b2.unsqueeze(1), Z, W2.transpose(1, 2))
-
-    def mse(self, X: Tensor, T: Tensor, mask: Tensor) -> Tensor:
-        """Per-network mean squared error over rows and real outputs, shape (B,).
-
-        ``mask (B, O)`` is 1 for a network's real outputs and 0 for padding.
-        """
-        with torch.no_grad():
-            err = (self.forward(X)[1] - T).mul_(mask.unsqueeze(1))
-            return err.square_().sum((1, 2)) / (X.shape[1] * mask.sum(1))
-
-    def loss_and_grad(self, X: Tensor, T: Tensor, mask: Tensor) -> Tensor:
-        """Per-network MSE (B,), with each parameter's ``.grad`` set to its gradient."""
+    def mse(self, data: Data) -> tuple[Tensor, Tensor]:
+        """Training and validation MSE of every network, each shape (B,), scaled units."""
         W1, b1, W2, b2 = (p.detach() for p in self.params)
         with torch.no_grad():
-            Z, Y = self.forward(X)
-            scale = 1.0 / (X.shape[1] * mask.sum(1))
-            err = (Y - T).mul_(mask.unsqueeze(1))
-            loss = err.square().sum((1, 2)) * scale
-            dY = err.mul_((2.0 * scale).view(-1, 1, 1))
-            grads = [None, None, torch.bmm(dY.transpose(1, 2), Z), dY.sum(1)]
-            dA = torch.bmm(dY, W2).mul_(Z.square_().neg_().add_(1.0))
-            grads[0] = torch.bmm(dA.transpose(1, 2), X)
-            grads[1] = dA.sum(1)
+            Z = _hidden(data, W1, b1).tanh_()
+            train_loss, val_loss, _ = _output(data, Z, W2, b2)
+        return train_loss, val_loss
+
+    def loss_and_grad(self, data: Data) -> Tensor:
+        """Training MSE (B,), with each parameter's ``.grad`` set to its gradient."""
+        W1, b1, W2, b2 = (p.detach() for p in self.params)
+        with torch.no_grad():
+            Z = _hidden(data, W1, b1).tanh_()
+            loss, _, dY = _output(data, Z, W2, b2)
+            dA = torch.ops.aten.tanh_backward(torch.bmm(W2.transpose(1, 2), dY), Z)
+            grads = [*_input_grad(data, dA), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
         for p, g in zip(self.params, grads, strict=True):
             p.grad = g
         return loss
 
 
 class MLPLine:
-    """:class:`.scg.Line` of a :class:`BatchedMLP` that evaluates along d without GEMMs.
+    """:class:`.scg.Line` of a :class:`BatchedMLP` that evaluates along d cheaply.
 
-    The hidden pre-activations are affine in the step: with ``P = X W1^T + b1`` at the
-    current weights and ``Q = X D1^T + db1`` for the direction, the pre-activations at
-    ``w + t d`` are ``P + t Q``. One GEMM per new direction (Q) and one per accepted step
+    The hidden pre-activations are affine in the step: with ``P`` the pre-activations at
+    the current weights and ``Q`` the directional derivative for the direction, those at
+    ``w + t d`` are ``P + t Q``. One GEMM per new direction (Q) and one per trial step
     (the input-weight gradient) replace the two forward and two weight-gradient GEMMs of
-    evaluating SCG's two trial points from scratch; the validation split rides along the
-    same way, so its error after each step costs no GEMM either. ``P`` follows accepted
-    steps by ``P += t Q`` and is recomputed exactly every ``refresh`` steps, bounding the
-    rounding drift. The values are the same as full evaluations up to rounding.
+    evaluating SCG's two trial points from scratch. Training and validation rows are
+    evaluated together, so the validation error of each trial point is a by-product.
+    ``P`` follows accepted steps and is recomputed exactly every ``refresh`` moves,
+    bounding the rounding drift. The values are those of full evaluations up to rounding.
+
+    Attributes
+    ----------
+    val : Tensor, shape (B,)
+        Validation MSE at the current weights.
     """
 
-    def __init__(self, model: BatchedMLP, data: dict[str, Tensor], refresh: int = 50) -> None:
+    def __init__(self, model: BatchedMLP, data: Data, refresh: int = 50) -> None:
         self.model, self.data, self.refresh = model, data, refresh
         self.moves = 0
         self.direction: list[Tensor] = []
         self._exact()
+        self.val = model.mse(data)[1]
 
     def _exact(self) -> None:
         W1, b1 = (p.detach() for p in self.model.params[:2])
-        self.P = torch.baddbmm(b1.unsqueeze(1), self.data["X_train"], W1.transpose(1, 2))
-        self.Pv = torch.baddbmm(b1.unsqueeze(1), self.data["X_val"], W1.transpose(1, 2))
-        self.val = self._outputs_loss(self.Pv, self.data["T_val"], 0.0)[0]
-
-    def _outputs_loss(self, A: Tensor, T: Tensor, step: Tensor | float) -> tuple[Tensor, ...]:
-        """Loss (B,), hidden Z, output error gradient dY and W2 at pre-activations A."""
-        _, _, W2, b2 = (p.detach() for p in self.model.params)
-        if self.direction:
-            t = step.view(-1, 1, 1) if torch.is_tensor(step) else step
-            W2 = W2 + t * self.direction[2]
-            b2 = b2 + (t[:, :, 0] if torch.is_tensor(step) else t) * self.direction[3]
-        Z = torch.tanh(A)
-        mask = self.data["mask"]
-        scale = 1.0 / (A.shape[1] * mask.sum(1))
-        err = (torch.baddbmm(b2.unsqueeze(1), Z, W2.transpose(1, 2)) - T).mul_(mask.unsqueeze(1))
-        loss = err.square().sum((1, 2)) * scale
-        return loss, Z, err.mul_((2.0 * scale).view(-1, 1, 1)), W2
+        self.P = _hidden(self.data, W1, b1)
 
     def set_direction(self, direction: list[Tensor]) -> None:
         self.direction = direction
-        D1, db1 = direction[0], direction[1].unsqueeze(1)
-        self.Q = torch.baddbmm(db1, self.data["X_train"], D1.transpose(1, 2))
-        self.Qv = torch.baddbmm(db1, self.data["X_val"], D1.transpose(1, 2))
+        self.Q = _hidden(self.data, direction[0], direction[1])
 
-    def _at(self, step: Tensor | None) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def _output_weights(self, step: Tensor | None) -> tuple[Tensor, Tensor]:
+        """Output weights ``W2 (B, O, H)`` and ``b2 (B, O)`` at ``w + step d``."""
+        _, _, W2, b2 = (p.detach() for p in self.model.params)
         if step is None:
-            A, t = self.P, 0.0
-        else:
-            A, t = torch.addcmul(self.P, step.view(-1, 1, 1), self.Q), step
-        loss, Z, dY, W2 = self._outputs_loss(A, self.data["T_train"], t)
-        dA = torch.bmm(dY, W2).mul_(Z.square().neg_().add_(1.0))
-        return loss, Z, dY, dA, A
+            return W2, b2
+        return (
+            torch.addcmul(W2, step.view(-1, 1, 1), self.direction[2]),
+            torch.addcmul(b2, step.view(-1, 1), self.direction[3]),
+        )
 
     def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
-        loss, Z, dY, dA, A = self._at(step)
-        grads = [
-            torch.bmm(dA.transpose(1, 2), self.data["X_train"]),
-            dA.sum(1),
-            torch.bmm(dY.transpose(1, 2), Z),
-            dY.sum(1),
-        ]
+        W2, b2 = self._output_weights(step)
+        A = self.P if step is None else torch.addcmul(self.P, step.view(-1, 1, 1), self.Q)
+        Z = torch.tanh(A)
+        loss, val, dY = _output(self.data, Z, W2, b2)
+        dZ = torch.bmm(W2.transpose(1, 2), dY)
+        dA = torch.ops.aten.tanh_backward.grad_input(dZ, Z, grad_input=dZ)
+        grads = [*_input_grad(self.data, dA), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
         if step is not None:
-            self._pending = (step, A)
+            self._pending = (step, A, val)
         return loss, grads
 
     def slope(self, step: Tensor) -> Tensor:
-        _, Z, dY, dA, _ = self._at(step)
-        _, _, dW2, db2 = self.direction
-        return (
-            (dA * self.Q).sum((1, 2))
-            + (torch.bmm(dY.transpose(1, 2), Z) * dW2).sum((1, 2))
-            + (dY.sum(1) * db2).sum(1)
-        )
+        W2, b2 = self._output_weights(step)
+        Z = torch.addcmul(self.P, step.view(-1, 1, 1), self.Q).tanh_()
+        dY = _output(self.data, Z, W2, b2)[2]
+        # d . g = <dY, dY/dt>, the outputs' derivative along d being
+        # W2 (1 - Z^2) Q + D2 Z + db2: contracting the hidden layer first keeps the
+        # (B, H, N) backward product out, leaving one elementwise pass and two bmm.
+        _, _, D2, db2 = self.direction
+        dZdt = torch.ops.aten.tanh_backward(self.Q, Z)
+        dYdt = torch.baddbmm(db2.unsqueeze(2), W2, dZdt).baddbmm_(D2, Z)
+        return dYdt.mul_(dY).sum((1, 2))
 
     def move(self, step: Tensor, accept: Tensor) -> None:
-        pending_step, A = self._pending
+        pending_step, A, val = self._pending
         if pending_step is not step:
             raise ValueError("move() must follow evaluate() with the same step")
-        # The validation error at the trial point needs the output weights before the move.
-        Av = torch.addcmul(self.Pv, step.view(-1, 1, 1), self.Qv)
-        val = self._outputs_loss(Av, self.data["T_val"], step)[0]
         t = torch.where(accept, step, torch.zeros_like(step))
         for p, d in zip(self.model.params, self.direction, strict=True):
             p.data.add_(t.view(-1, *([1] * (d.dim() - 1))) * d)
+        self.val = torch.where(accept, val, self.val)
         self.moves += 1
         if self.moves % self.refresh == 0:
             self._exact()
-            return
-        keep = accept.view(-1, 1, 1)
-        self.P = torch.where(keep, A, self.P)
-        self.Pv = torch.where(keep, Av, self.Pv)
-        self.val = torch.where(accept, val, self.val)
+        elif bool(accept.all()):
+            self.P = A
+        else:
+            # The addcmul that made A, so accepted networks get A bit for bit.
+            self.P.addcmul_(t.view(-1, 1, 1), self.Q)
 
-    def select(self, index: Tensor, data: dict[str, Tensor]) -> None:
+    def select(self, index: Tensor, data: Data) -> None:
+        """Keep only the networks ``index`` (1-D long); ``data`` is already selected."""
         self.data = data
-        for name in ("P", "Pv", "Q", "Qv", "val"):
+        for name in ("P", "Q", "val"):
             setattr(self, name, getattr(self, name)[index])
         self.direction = [d[index] for d in self.direction]
 
@@ -287,9 +398,8 @@ def train(
     weights : dict of ndarray
         Initial weights, see :class:`BatchedMLP`.
     data : dict of Tensor
-        ``X_train (B, n, n_in)``, ``T_train (B, n, O)``, ``X_val (B, m, n_in)``,
-        ``T_val (B, m, O)``, ``mask (B, O)`` and ``n_params (B,)``, all in scaled units
-        and in the dtype training should use.
+        From :func:`batch_data`, in the dtype training should use, with ``n_params``
+        (:func:`parameter_counts`).
     max_iter, patience : int
     optimizer : {"scg", "adam", "lbfgs"}
         L-BFGS couples the batch through its shared line search and history, so it is
@@ -301,7 +411,7 @@ def train(
     compact_below : float
         Running fraction below which the batch is compacted.
     """
-    model = BatchedMLP(weights, data["X_train"].dtype)
+    model = BatchedMLP(weights, data["X"].dtype)
     B = model.batch_size
     opt = _make_optimizer(optimizer, model, data["n_params"], lr)
     compact_below = 0.0 if optimizer == "lbfgs" else compact_below
@@ -310,7 +420,7 @@ def train(
     ids = torch.arange(B)
 
     best = {k: v.copy() for k, v in weights.items()}
-    best_val = model.mse(data["X_val"], data["T_val"], data["mask"]).double().numpy().copy()
+    best_val = model.mse(data)[1].double().numpy().copy()
     train_at_best = np.full(B, np.nan)
     best_epoch = np.zeros(B, dtype=np.int64)
     epochs = np.zeros(B, dtype=np.int64)
@@ -319,7 +429,7 @@ def train(
     running = torch.ones(B, dtype=torch.bool)
 
     def closure() -> Tensor:
-        return model.loss_and_grad(live["X_train"], live["T_train"], live["mask"])
+        return model.loss_and_grad(live)
 
     def scalar_closure() -> Tensor:
         return closure().sum()
@@ -345,7 +455,7 @@ def train(
                 opt.select(keep)
             else:
                 _select_adam_state(opt, keep)
-            live = {k: v[keep] for k, v in live.items()}
+            live = select_data(live, keep)
             if line is not None:
                 line.select(keep, live)
             ids, val_fail, running = ids[keep], val_fail[keep], running[keep]
@@ -355,13 +465,12 @@ def train(
             val = line.val
         elif optimizer == "lbfgs":
             opt.step(scalar_closure)
-            train_loss = model.mse(live["X_train"], live["T_train"], live["mask"])
+            train_loss, val = model.mse(live)
         else:
             opt.zero_grad()
-            train_loss = closure()
+            closure()
             opt.step()
-        if line is None:
-            val = model.mse(live["X_val"], live["T_val"], live["mask"])
+            train_loss, val = model.mse(live)
         improved = (val < torch.from_numpy(best_val[ids.numpy()]).to(val.dtype)) & running
         worse = (val > torch.from_numpy(best_val[ids.numpy()]).to(val.dtype)) & running
         val_fail = torch.where(improved, 0, val_fail + worse.long())
