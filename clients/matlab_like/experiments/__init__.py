@@ -13,6 +13,7 @@ EXPERIMENTS: dict[str, str] = {
     "window": "catchsim_client.experiments.window",
     "clusters": "catchsim_client.experiments.clusters",
     "static_thrower": "catchsim_client.experiments.static_thrower",
+    "server_catch": "catchsim_client.experiments.server_catch",
     "results": "catchsim_client.experiments.results_page",
     "dmp": "catchsim_client.experiments.dmp_figures",
     "tracker": "catchsim_client.experiments.tracker_pictures",

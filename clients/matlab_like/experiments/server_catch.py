@@ -1,0 +1,373 @@
+"""The 3R catching study closed over the real server: ``catchsim experiment server_catch``.
+
+The counterpart of ``catchsim experiment anticipation`` (kinematic, no server) on the
+served ``catch_3r`` scene (PyBullet, velocity-controlled joint motors, the scene's ideal
+tracker at 100 Hz with METHOD's 40 dB AWGN). Each throw runs through
+:func:`~catchsim_client.experiments.server_trial.run_server_trial` over zenoh in
+synchronous mode; success is the server's ``catch`` event before ``floor``.
+
+Methods: ``classical`` (start sample m), ``anticipation`` (the kinematic study's
+two-network FNN, trained on noisy-truth velocities), ``anticipation_fit`` (the same sweep
+trained on the server tracker's 5-sample line-fit velocities,
+:mod:`~catchsim_client.experiments.fit_velocity`) and ``oracle``
+(:class:`~catchsim_client.control.oracle.BoundOracle` on the true flight from
+``get_ground_truth``). Beside each, the kinematic simulation of the same throws
+(``generate(1, seed)`` is the server's ``throw`` after ``reset {seed}``; its own noise).
+
+Writes ``trials.csv`` (per trial and method), ``success.{csv,md}``, ``trial_path.png``,
+``summary.json`` (timing, network errors, release detection), ``config.json`` and the
+scene file ``catch_3r_snr40.yaml`` to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from catchsim_client.experiments import common
+from catchsim_client.experiments.server_trial import TrialLog
+
+if TYPE_CHECKING:
+    from catchsim_client.control.strategies import Strategy
+    from catchsim_client.predictors.fnn import NumpyFNN
+    from catchsim_server.thrower import ThrowDistribution
+
+SCENE_FILE = "catch_3r_snr40.yaml"
+CAMERA_POSITION = [2.0, -6.0, 1.5]
+"""m: the scene's default camera (2, -4, 1.5) moved 2 m back along its axis. From 4 m the
+thrower's backswing (x > 4.1 m) and the last 0.1 s before the catch leave the view,
+which the kinematic study never has; from 6 m both stay in view."""
+SEED_STRIDE = 100_000
+"""Reset seed of trial i: ``(1000 seed + 5) * SEED_STRIDE + i`` (kept below 2**63)."""
+QUICK_TRIALS = 10
+DEFAULT_TRIALS = 200
+DEFLECTED = 0.05
+"""m: a floor event this far (horizontally) from the undisturbed flight at the same
+height means the ball hit the arm's links on the way."""
+METHODS = ("classical", "anticipation", "anticipation_fit", "oracle")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment server_catch``."""
+    common.add_common_arguments(parser)
+    parser.add_argument(
+        "--connect",
+        metavar="ENDPOINT",
+        help=f"zenoh endpoint of a running catch_3r server (default: start one with {SCENE_FILE})",
+    )
+    parser.add_argument(
+        "--command",
+        choices=("velocity", "position"),
+        default="velocity",
+        help="joint targets sent each step (default: velocity)",
+    )
+
+
+def trial_seeds(seed: int, n: int) -> list[int]:
+    """Reset seeds of the ``n`` trials of base seed ``seed``."""
+    base = (1000 * seed + 5) * SEED_STRIDE
+    return [base + i for i in range(n)]
+
+
+def write_scene(out: Path) -> Path:
+    """``catch_3r`` with SNR noise at 40 dB and the camera moved back, as a file in ``out``."""
+    from catchsim_server.scene import scene_path, scenes_dir
+
+    data = yaml.safe_load(scene_path(common.SCENE).read_text())
+    data["robot"]["urdf"] = str((scenes_dir() / data["robot"]["urdf"]).resolve())
+    data["camera"]["noise"] = {"model": "snr", "snr_db": 40.0}
+    data["camera"]["position"] = CAMERA_POSITION
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / SCENE_FILE
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def train_models(
+    cfg: common.StudyConfig, cache: Path, dist: ThrowDistribution
+) -> tuple[dict[str, NumpyFNN], dict[str, Any]]:
+    """The two-network FNNs on noisy-truth and on line-fit velocities (cached), and errors."""
+    from catchsim_client.experiments.fit_velocity import with_fit_velocities
+
+    s = cfg.seeds
+    cv = common.cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
+    test = common.cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
+    data = {
+        "anticipation": (cv, test),
+        "anticipation_fit": tuple(map(with_fit_velocities, (cv, test))),
+    }
+    models, errors = {}, {}
+    for name, (train, held_out) in data.items():
+        print(f"two-network FNN for {name} (cached under {cache})")
+        t = common.cached_training(
+            cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers
+        )
+        models[name] = t.model
+        errors[name] = {"best_layout": t.best_layout, **t.test_errors}
+    return models, errors
+
+
+def strategies(cfg: common.StudyConfig, models: dict[str, NumpyFNN]) -> dict[str, Strategy]:
+    """The four methods, built once (they are stateless)."""
+    from catchsim_client.control.strategies import AnticipationStrategy
+
+    base = common.standard_strategies(cfg, models["anticipation"])
+    fit = AnticipationStrategy(
+        common.FNNRelease(models["anticipation_fit"]), cfg.switch_k, start_on=cfg.L
+    )
+    return {
+        "classical": base["classical"],
+        "anticipation": base["anticipation"],
+        "anticipation_fit": fit,
+        "oracle": base["oracle"],
+    }
+
+
+def kinematic_success(
+    seeds: list[int],
+    dist: ThrowDistribution,
+    cfg: common.StudyConfig,
+    methods: dict[str, Strategy],
+) -> dict[str, list[bool]]:
+    """The kinematic simulation of the server's throws (dataset noise at 40 dB)."""
+    from catchsim_client.control.trial import trials_from_dataset
+    from catchsim_client.dataset import generate
+    from catchsim_client.experiments.fit_velocity import with_fit_velocities
+
+    sets = [generate(1, s, dist, cfg.catch_snr_db, cfg.rate_hz, progress=False) for s in seeds]
+    trials = [trials_from_dataset(ds)[0] for ds in sets]
+    fit_trials = [trials_from_dataset(with_fit_velocities(ds))[0] for ds in sets]
+    out = {}
+    for name, strategy in methods.items():
+        chosen = fit_trials if name == "anticipation_fit" else trials
+        results = common.simulate(chosen, strategy, cfg, f"kinematic {name}")
+        out[name] = [bool(r.success) for r in results]
+    return out
+
+
+def run_server(
+    endpoint: str,
+    methods: dict[str, Strategy],
+    seeds: list[int],
+    cfg: common.StudyConfig,
+    command: str,
+) -> dict[str, list[TrialLog]]:
+    """Every method on every seed, over zenoh, in synchronous mode."""
+    from catchsim_client.client import Client
+    from catchsim_client.control.arm3r import Arm3R
+    from catchsim_client.control.ik import STOP_TOLERANCE
+    from catchsim_client.experiments.server_trial import run_server_trial
+
+    arm = Arm3R()
+    logs: dict[str, list[TrialLog]] = {}
+    with Client.zenoh([endpoint]) as client:
+        client.set_synchronous(True)
+        dt = float(client.info()["control_dt"])
+        bar = tqdm(total=len(methods) * len(seeds), desc="server trials", unit="trial")
+        for name, strategy in methods.items():
+            logs[name] = []
+            for seed in seeds:
+                log = run_server_trial(
+                    client, strategy, seed, arm, cfg.qdot_max, STOP_TOLERANCE, command, dt
+                )
+                logs[name].append(log)
+                bar.update()
+        bar.close()
+        client.stop()
+    return logs
+
+
+def deflected(log: TrialLog, ball_radius: float = 0.035) -> bool:
+    """The ball reached the floor away from its undisturbed flight: it hit the arm."""
+    if log.outcome != "floor" or log.truth is None:
+        return False
+    t = log.truth.time_at_height(max(float(log.event_position[2]), ball_radius))
+    offset = log.event_position[:2] - log.truth.position(t)[:2]
+    return bool(np.linalg.norm(offset) > DEFLECTED)
+
+
+def trial_rows(
+    logs: dict[str, list[TrialLog]], kinematic: dict[str, list[bool]]
+) -> list[dict[str, Any]]:
+    """One CSV row per method and trial (no wall-clock values, so reruns compare equal)."""
+    rows = []
+    for name, method_logs in logs.items():
+        for i, log in enumerate(method_logs):
+            rows.append(
+                {
+                    "method": name,
+                    "trial": i,
+                    "seed": log.seed,
+                    "throw_seed": log.throw_seed,
+                    "inside_aim": int(log.inside_aim),
+                    "outcome": log.outcome,
+                    "caught": int(log.success),
+                    "event_time": log.event_time,
+                    "event_distance": log.event_distance,
+                    "release_time": log.release_time,
+                    "detected_release": log.detected_release,
+                    "detect_delay": log.detected_at - log.release_time,
+                    "start_time": log.start_time,
+                    "steps": len(log.t),
+                    "missing_samples": log.missing,
+                    "deflected": int(deflected(log)),
+                    "kinematic_caught": int(kinematic[name][i]),
+                }
+            )
+    return rows
+
+
+def write_trials(rows: list[dict[str, Any]], path: Path) -> Path:
+    """``trials.csv`` with full float precision (``repr``)."""
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per method: trials, catches and rate on the server and in the kinematic simulation."""
+    table = []
+    for name in dict.fromkeys(r["method"] for r in rows):
+        sub = [r for r in rows if r["method"] == name]
+        n = len(sub)
+        caught = sum(r["caught"] for r in sub)
+        kin = sum(r["kinematic_caught"] for r in sub)
+        table.append(
+            {
+                "method": name,
+                "n": n,
+                "caught": caught,
+                "success": caught / n,
+                "kinematic_caught": kin,
+                "kinematic_success": kin / n,
+                "deflected_by_arm": sum(r["deflected"] for r in sub),
+            }
+        )
+    return table
+
+
+def plot_trial(log: TrialLog, title: str, path: Path) -> Path:
+    """Side (x-z) and top (x-y) views of the end-effector path against the ball."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from catchsim_client.control.arm3r import Arm3R
+
+    ee = Arm3R().forward(log.q)
+    t_end = log.event_time if np.isfinite(log.event_time) else log.t[-1]
+    t = np.linspace(log.truth.t0, t_end, 200)
+    ball = log.truth.position(t)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, (j, label) in zip(axes, ((2, "z (m)"), (1, "y (m)")), strict=True):
+        ax.plot(ball[:, 0], ball[:, j], color="tab:orange", label="ball (true flight)")
+        ax.plot(log.ball[:, 0], log.ball[:, j], ".", ms=3, color="tab:red", label="ball samples")
+        ax.plot(ee[:, 0], ee[:, j], color="tab:blue", label="end-effector")
+        ax.plot(*ee[0, [0, j]], "o", color="tab:blue")
+        if np.all(np.isfinite(log.event_position)):
+            ax.plot(*log.event_position[[0, j]], "x", color="k", ms=8, label=log.outcome)
+        ax.set(xlabel="x (m)", ylabel=label)
+        ax.grid(alpha=0.3)
+    axes[0].set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    return common.save_figure(fig, path)
+
+
+def timing(logs: dict[str, list[TrialLog]]) -> dict[str, float]:
+    """Mean wall time per control step: on the wire (step call) and in the client."""
+    all_logs = [log for method_logs in logs.values() for log in method_logs]
+    steps = sum(len(log.t) for log in all_logs)
+    wire = sum(log.wire_s for log in all_logs)
+    compute = sum(log.compute_s for log in all_logs)
+    return {
+        "steps": steps,
+        "step_call_ms": 1e3 * wire / steps,
+        "client_ms": 1e3 * compute / steps,
+        "per_step_ms": 1e3 * (wire + compute) / steps,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """``catchsim experiment server_catch``."""
+    from catchsim_client.embedded import EmbeddedServer
+    from catchsim_server.scene import load_scene
+
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = common.config_from_args(args)
+    n = args.trials if args.trials is not None else QUICK_TRIALS if args.quick else DEFAULT_TRIALS
+    scene = write_scene(out)
+    dist = load_scene(scene).throws
+    train_dist, source = common.throw_distribution()
+    common.write_config(cfg, dist, str(scene), out)
+    models, errors = train_models(cfg, cache, train_dist)
+    methods = strategies(cfg, models)
+    seeds = trial_seeds(cfg.seed, n)
+
+    server, endpoint, startup = None, args.connect, 0.0
+    if endpoint is None:
+        tic = time.perf_counter()
+        server = EmbeddedServer(str(scene), seed=cfg.seed).start()
+        startup = time.perf_counter() - tic
+        endpoint = server.zenoh_endpoint
+        print(f"embedded server ({scene.name}): zenoh {endpoint}, ready in {startup:.1f} s")
+    try:
+        logs = run_server(endpoint, methods, seeds, cfg, args.command)
+    finally:
+        if server is not None:
+            server.stop()
+    kinematic = kinematic_success(seeds, dist, cfg, methods)
+
+    rows = trial_rows(logs, kinematic)
+    write_trials(rows, out / "trials.csv")
+    table = success_rows(rows)
+    title = f"Catching success over the server, {n} throws per method, seeds {seeds[0]}.."
+    success_md = common.write_table(table, out, "success", title)
+    caught = [i for i, log in enumerate(logs["anticipation_fit"]) if log.success]
+    shown = caught[0] if caught else 0
+    plot_trial(
+        logs["anticipation_fit"][shown],
+        f"anticipation_fit, trial {shown} (seed {seeds[shown]})",
+        out / "trial_path.png",
+    )
+    detect = np.array([r["detect_delay"] for r in rows])
+    release_error = np.array([r["detected_release"] - r["release_time"] for r in rows])
+    summary = {
+        "trials_per_method": n,
+        "seeds": [seeds[0], seeds[-1]],
+        "command": args.command,
+        "scene": str(scene),
+        "connect": args.connect,
+        "server_startup_s": startup,
+        "timing": timing(logs),
+        "networks": errors,
+        "release_detection": {
+            "missed": int(np.isnan(detect).sum()),
+            "delay_mean_s": float(np.nanmean(detect)),
+            "delay_max_s": float(np.nanmax(detect)),
+            "estimate_error_mean_s": float(np.nanmean(release_error)),
+            "estimate_error_abs_max_s": float(np.nanmax(np.abs(release_error))),
+        },
+        "wall_s": time.perf_counter() - start,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(success_md)
+    t = summary["timing"]
+    print(
+        f"per control step: {t['per_step_ms']:.2f} ms ({t['step_call_ms']:.2f} ms step call, "
+        f"{t['client_ms']:.2f} ms client) over {t['steps']} steps"
+    )
+    print(f"{summary['wall_s']:.1f} s -> {out}")
+    return 0
