@@ -72,6 +72,10 @@ class BallConfig(_Strict):
     lateral_friction: float = Field(0.5, ge=0, le=2, description="1")
     color: Annotated[list[float], Field(min_length=4, max_length=4)] = [1.0, 0.55, 0.0, 1.0]
     drag: DragConfig = DragConfig()
+    collide_with_robot: bool = Field(
+        True,
+        description="whether the ball bounces off the arm's links; off for point-ball studies",
+    )
 
 
 class JointConfig(_Strict):

@@ -193,6 +193,11 @@ class World:
             physicsClientId=cid,
         )
         self.ball = self._add(cfg.name, "body", ball)
+        if not cfg.collide_with_robot:
+            for link in range(-1, pb.getNumJoints(self.robot, physicsClientId=cid)):
+                pb.setCollisionFilterPair(
+                    ball, self.robot, -1, link, enableCollision=0, physicsClientId=cid
+                )
         area = math.pi * cfg.radius**2
         drag = cfg.drag
         self._drag_k = 0.5 * drag.air_density * drag.drag_coefficient * area if drag.enabled else 0

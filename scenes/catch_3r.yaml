@@ -14,6 +14,9 @@ physics:
 ball:
   radius: 0.035
   mass: 0.057
+  # METHOD.md treats ball and hand as points: the ball passes through the links, and the
+  # catch rule alone decides (otherwise the forearm knocks away balls the hand would catch)
+  collide_with_robot: false
 robot:
   name: arm3r
   urdf: urdf/arm3r.urdf

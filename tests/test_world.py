@@ -94,3 +94,28 @@ def test_drag_slows_the_ball_when_enabled() -> None:
         assert w.pose(ball)[0][0] > 3.5 - 6.0 * 200 * w.dt + 1e-3
     finally:
         w.close()
+
+
+def test_ball_passes_through_the_arm_when_collisions_are_off() -> None:
+    for collide, passes in ((True, False), (False, True)):
+        scene = load_scene("catch_3r")
+        scene = scene.model_copy(
+            update={"ball": scene.ball.model_copy(update={"collide_with_robot": collide})}
+        )
+        w = World(scene)
+        try:
+            w.reset()
+            ball = w.ball.handle
+            # straight through the upper arm at the home posture, gravity compensated
+            target = np.array([0.12, 0.0, 1.18])
+            start = target + np.array([1.0, 0.0, 0.0])
+            t = 0.25
+            w.set_pose(ball, start, np.array([0, 0, 0, 1.0]))
+            w.set_velocity(ball, (target - start) / t + [0, 0, G * t / 2], np.zeros(3))
+            steps = int(round(2 * t / w.dt))
+            for _ in range(steps):
+                w.step()
+            free_x = start[0] - 1.0 / t * steps * w.dt
+            assert (abs(w.pose(ball)[0][0] - free_x) < 1e-6) == passes
+        finally:
+            w.close()
