@@ -15,6 +15,7 @@ import resource
 import sys
 import time
 import timeit
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -23,6 +24,7 @@ from catchsim_client.dataset import anticipation_arrays, generate
 from catchsim_client.predictors.fnn import MinMax, flatten_inputs
 from catchsim_client.predictors.mccv import run_mccv
 from catchsim_client.predictors.training import (
+    TrainResult,
     batch_data,
     nguyen_widrow,
     parameter_counts,
@@ -50,39 +52,57 @@ def subset_data(
     return data
 
 
+def _timed(run: Callable[[], object]) -> tuple[object, float, float]:
+    """``run()``'s result, wall time (s) and this process's CPU time (s)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = run()
+    return out, time.perf_counter() - wall, time.process_time() - cpu
+
+
 def speedup(
     X: np.ndarray, Y: np.ndarray, networks: int, neurons: int, iters: int, dtype: torch.dtype
 ) -> dict[str, float]:
     """Batched training of ``networks`` nets against a Python loop over single nets.
 
     The loop trains one network at a time through the same :func:`train` (B = 1), so
-    both runs use the same SCG and stopping code. Patience is set above ``iters`` so both
-    do exactly ``iters`` epochs per network.
+    both use the same SCG and stopping code. Patience is set above ``iters`` so both do
+    exactly ``iters`` epochs per network. The batched run is timed three times, between
+    the two halves of the loop, and its median is taken, so both see the same load.
     """
     data = subset_data(X, Y, networks, neurons, dtype, seed=11)
     init = nguyen_widrow(
         np.random.default_rng(5), np.full(networks, neurons), np.full(networks, 3), 120
     )
     options = {"max_iter": iters, "patience": iters + 1}
+
+    def alone(nets: range) -> list[TrainResult]:
+        return [
+            train(
+                {k: v[b : b + 1] for k, v in init.items()},
+                select_data(data, torch.tensor([b])),
+                **options,
+            )
+            for b in nets
+        ]
+
     train(init, data, max_iter=2)
-    start = time.perf_counter()
-    batched = train(init, data, **options)
-    t_batched = time.perf_counter() - start
-    start = time.perf_counter()
-    singles = [
-        train(
-            {k: v[b : b + 1] for k, v in init.items()},
-            select_data(data, torch.tensor([b])),
-            **options,
-        )
-        for b in range(networks)
-    ]
-    t_loop = time.perf_counter() - start
-    loop_val = np.array([s.best_val[0] for s in singles])
+    batched_runs, loop_runs = [], []
+    for half in (range(networks // 2), range(networks // 2, networks), None):
+        batched_runs.append(_timed(lambda: train(init, data, **options)))
+        if half is not None:
+            loop_runs.append(_timed(lambda half=half: alone(half)))
+    batched, t_batched, c_batched = sorted(batched_runs, key=lambda r: r[1])[1]
+    t_loop, c_loop = sum(r[1] for r in loop_runs), sum(r[2] for r in loop_runs)
+    loop_val = np.array([s.best_val[0] for r in loop_runs for s in r[0]])
     return {
         "batched_s": t_batched,
+        "batched_cpu_s": c_batched,
         "loop_s": t_loop,
+        "loop_cpu_s": c_loop,
         "speedup": t_loop / t_batched,
+        "cpu_speedup": c_loop / c_batched,
+        "batched_us": 1e6 * t_batched / (networks * iters),
+        "loop_us": 1e6 * t_loop / (networks * iters),
         "max_val_diff": float(np.max(np.abs(loop_val - batched.best_val) / loop_val)),
         "val_mean": float(batched.best_val.mean()),
     }
@@ -91,12 +111,13 @@ def speedup(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small smoke run")
-    parser.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument(
-        "--workers", type=int, default=2, help="sweep processes (threads split between them)"
+        "--threads", type=int, default=1, help="torch threads per process (sweep and subset)"
     )
+    parser.add_argument("--workers", type=int, default=2, help="sweep processes")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
+    load = os.getloadavg()
 
     n_cv, n_test = (300, 150) if args.quick else (1000, 500)
     X_cv, Y_cv = anticipation_arrays(generate(n_cv, seed=1, progress=False))
@@ -107,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         "folds": 5 if args.quick else 50,
         "max_iter": 300 if args.quick else 5000,
     }
-    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
+    before = resource.getrusage(resource.RUSAGE_CHILDREN), resource.getrusage(resource.RUSAGE_SELF)
     result = run_mccv(
         X_cv,
         Y_cv,
@@ -115,32 +136,48 @@ def main(argv: list[str] | None = None) -> int:
         Y_test,
         archetype="two",
         workers=args.workers,
-        threads=max(1, args.threads // args.workers),
+        threads=args.threads,
         **sweep,
     )
-    layouts = len(result.neurons)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN), resource.getrusage(resource.RUSAGE_SELF)
     # Worker processes have been joined, so their CPU time is in RUSAGE_CHILDREN; on a
-    # shared machine it shows what the sweep would take with both cores to itself.
-    cpu = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - cpu_before
+    # shared machine it shows what the sweep would take with the cores to itself.
+    cpu = sum(
+        a.ru_utime + a.ru_stime - b.ru_utime - b.ru_stime
+        for a, b in zip(after, before, strict=True)
+    )
+    layouts = len(result.neurons)
 
     sub_nets, sub_iters = (8, 50) if args.quick else (40, 200)
-    fast = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float32)
-    wide = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float64)
+    mid = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float32)
+    widest = speedup(X_cv, Y_cv, sub_nets, 20, sub_iters, torch.float32)
+    double = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float64)
+    load_end = os.getloadavg()
 
     x = flatten_inputs(X_test[:1])[0]
     model = result.best_model
     per_call = min(timeit.repeat(lambda: model.predict(x), number=2000, repeat=5)) / 2000
 
+    def versus(r: dict[str, float]) -> str:
+        return (
+            f"{r['speedup']:.1f} x wall ({r['loop_s']:.1f} s / {r['batched_s']:.2f} s), "
+            f"{r['cpu_speedup']:.1f} x CPU ({r['loop_cpu_s']:.1f} s / {r['batched_cpu_s']:.2f} s)"
+        )
+
+    def per_epoch(r: dict[str, float]) -> str:
+        return f"{r['loop_us']:.0f} us loop, {r['batched_us']:.0f} us batched"
+
+    subset = f"{sub_nets} nets x {{}} neurons x {sub_iters} it, float32"
     rows = [
         (
             f"full sweep: two nets, {layouts} layouts x {sweep['folds']} folds, "
             f"<= {sweep['max_iter']} it",
-            f"{result.wall_time:.1f} s",
+            f"{result.wall_time:.1f} s wall",
             "<= 300 s (19 x 50 x 5000)",
         ),
         (
-            "  sweep CPU time in workers / 2 cores",
-            f"{cpu:.0f} s / 2 = {cpu / 2:.0f} s" if args.workers > 1 else "n/a (in process)",
+            f"  CPU time ({args.workers} workers x {args.threads} thread)",
+            f"{cpu:.0f} s = {cpu / 2:.0f} s on 2 cores",
             "",
         ),
         (
@@ -148,20 +185,16 @@ def main(argv: list[str] | None = None) -> int:
             f"{result.epochs.mean():.0f} / {result.epochs.max()}",
             "",
         ),
-        (
-            f"batched vs loop, {sub_nets} nets x 10 neurons x {sub_iters} it (float32)",
-            f"{fast['speedup']:.1f} x ({fast['loop_s']:.1f} s / {fast['batched_s']:.2f} s)",
-            ">= 10 x",
-        ),
-        ("  same result (max rel. diff of best val MSE)", f"{fast['max_val_diff']:.1e}", ""),
-        (
-            "  float64 instead: batched time, speed-up",
-            f"{wide['batched_s']:.2f} s, {wide['speedup']:.1f} x",
-            "",
-        ),
+        (f"batched vs loop, {subset.format(10)}", versus(mid), ">= 10 x"),
+        ("  per network-epoch", per_epoch(mid), ""),
+        ("  same result (max rel. diff of best val MSE)", f"{mid['max_val_diff']:.1e}", ""),
+        (f"batched vs loop, {subset.format(20)}", versus(widest), ">= 10 x"),
+        ("  per network-epoch", per_epoch(widest), ""),
+        ("float64 instead (10 neurons)", versus(double), ""),
+        ("  same result (max rel. diff of best val MSE)", f"{double['max_val_diff']:.1e}", ""),
         (
             "  float32 vs float64 mean best val MSE",
-            f"{fast['val_mean']:.4e} vs {wide['val_mean']:.4e}",
+            f"{mid['val_mean']:.4e} vs {double['val_mean']:.4e}",
             "",
         ),
         ("numpy predict, one input (120,)", f"{per_call * 1e6:.1f} us", "microseconds"),
@@ -179,8 +212,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, value, target in rows:
         print(f"{name:<{width}}  {value:<{value_width}}  {target}")
     print(
-        f"threads {args.threads}, sweep workers {args.workers}, "
-        f"torch {torch.__version__}, python {sys.version.split()[0]}"
+        f"load average (1 min) {load[0]:.1f} at start, {load_end[0]:.1f} after the subsets; "
+        f"{os.cpu_count()} cores, torch {torch.__version__}, python {sys.version.split()[0]}"
     )
     return 0
 

@@ -239,9 +239,9 @@ class MLPLine:
 
     The hidden pre-activations are affine in the step: with ``P`` the pre-activations at
     the current weights and ``Q`` the directional derivative for the direction, those at
-    ``w + t d`` are ``P + t Q``. One GEMM per new direction (Q) and one per trial step
-    (the input-weight gradient) replace the two forward and two weight-gradient GEMMs of
-    evaluating SCG's two trial points from scratch. Training and validation rows are
+    ``w + t d`` are ``P + t Q``. One GEMM per new direction (Q) and one per epoch (the
+    input-weight gradient at ``alphak``) replace the two forward and two weight-gradient
+    GEMMs of evaluating SCG's two trial points from scratch. Training and validation rows are
     evaluated together, so the validation error of each trial point is a by-product.
     ``P`` follows accepted steps and is recomputed exactly every ``refresh`` moves,
     bounding the rounding drift. The values are those of full evaluations up to rounding.
