@@ -26,11 +26,13 @@ STUDIES = (
     ("static_thrower", "Chapter 4: static thrower"),
 )
 COMMANDS = (
-    "for s in anticipation lcurve snr switching joint_speed window clusters static_thrower; do\n"
-    "  catchsim experiment $s --out results/$s --cache results/cache\n"
+    "catchsim experiment anticipation --out results/anticipation --cache results/cache\n"
+    "for s in lcurve snr switching joint_speed window clusters static_thrower; do\n"
+    "  catchsim experiment $s --out results/$s --cache results/cache --trials 300\n"
     "done\n"
     "catchsim experiment results --from results --out docs"
 )
+"""The commands of the run the page shows (chapter 4 on 300 catching throws per point)."""
 
 NOTES = Path(__file__).with_name("results_notes.md")
 """Hand-written discussion, inserted as is (the numbers it cites come from a full run)."""
@@ -113,6 +115,12 @@ def parameters(folder: Path) -> list[str]:
         f"- Methods: classical starts after m = {cfg['classical_m']} flight samples; "
         f"anticipation starts at phase-A sample L and switches to the classical fit after "
         f"k = {cfg['switch_k']} flight samples; oracle = true flight with the near-miss rule.",
+        "- Errors: position (m) and velocity (m/s) error = mean Euclidean distance between "
+        "predicted and true release over the test throws; `pos_rms`/`vel_rms` in the layout "
+        "tables = root of the summed per-axis test MSE of that sub-network.",
+        "- Static thrower: distance 3.5 m, lateral 0 m, other ranges as above, its own data "
+        "with base seed + 100; clusters: scikit-learn KMeans, 3 clusters, n_init 10, "
+        "random_state = base seed.",
         f"- Quick mode: {cfg['quick']}.",
     ]
 
