@@ -13,7 +13,6 @@ full-data network, the cluster's network, the oracle. Writes ``clusters.{csv,md}
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 from typing import Any
 
@@ -73,15 +72,9 @@ def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Cluster, train per cluster, and compare success per cluster."""
-    start = time.perf_counter()
-    out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    data = common.load_study(cfg, cache)
-    print(common.describe(cfg, data.source))
-    common.write_config(cfg, data.dist, data.source, out)
-    full = common.cached_training(
-        cache, data.cv, data.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
-    )
+    study = common.begin(args)
+    out, cache, cfg, data = study.out, study.cache, study.cfg, study.data
+    full = study.training()
     # The full-data layouts: a whole sweep per cluster would cost six full sweeps.
     sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(full.best_layout.values())))}
     base = common.standard_strategies(cfg, full.model)
@@ -113,4 +106,4 @@ def run(args: argparse.Namespace) -> int:
                 row["cluster_velocity_error_mps"] = training.test_errors["velocity_error"]
                 rows.append(row)
     plot_clusters(rows, out / "clusters.png")
-    return common.finish(out, "clusters", "Success per cluster", rows, start)
+    return common.finish(out, "clusters", "Success per cluster", rows, study.start)

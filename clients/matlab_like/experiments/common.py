@@ -15,6 +15,7 @@ import csv
 import hashlib
 import json
 import multiprocessing
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -484,6 +485,43 @@ def load_study(
     return StudyData(
         cfg, dist, source or "given", cv, test, trials_ds, trials_from_dataset(trials_ds)
     )
+
+
+@dataclass
+class StudyRun:
+    """A study run under way: where it writes, its configuration and its data.
+
+    ``start`` (s, ``time.perf_counter``) is when it began, for the wall time it reports.
+    """
+
+    start: float
+    out: Path
+    cache: Path
+    cfg: StudyConfig
+    data: StudyData
+
+    def training(self, L: int | None = None, archetype: str = "two") -> Training:
+        """The cached cross-validation sweep of ``archetype`` on this run's data."""
+        return cached_training(
+            self.cache,
+            self.data.cv,
+            self.data.test,
+            archetype,
+            L or self.cfg.L,
+            self.cfg.sweep(),
+            self.cfg.train_workers,
+        )
+
+
+def begin(args: argparse.Namespace) -> StudyRun:
+    """Configuration, data and output folder of a study; prints and writes its set-up."""
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    cfg = config_from_args(args)
+    data = load_study(cfg, cache)
+    print(describe(cfg, data.source))
+    write_config(cfg, data.dist, data.source, out)
+    return StudyRun(start, out, cache, cfg, data)
 
 
 def standard_strategies(

@@ -22,6 +22,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+
 from catchsim_client.control.dmp import DMP, FinalVelocityDMP, goal_jump_velocity_bound
 from catchsim_client.control.min_jerk import min_jerk
 

@@ -8,9 +8,7 @@
 from __future__ import annotations
 
 import argparse
-import time
 from dataclasses import replace
-from pathlib import Path
 
 from catchsim_client.experiments import common
 
@@ -25,15 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Success of the three methods at each joint speed limit."""
-    start = time.perf_counter()
-    out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    data = common.load_study(cfg, cache)
-    print(common.describe(cfg, data.source))
-    common.write_config(cfg, data.dist, data.source, out)
-    model = common.cached_training(
-        cache, data.cv, data.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
-    ).model
+    study = common.begin(args)
+    out, cfg, data = study.out, study.cfg, study.data
+    model = study.training().model
     rows = []
     for qdot in QUICK_SPEEDS if cfg.quick else SPEEDS:
         c = replace(cfg, qdot_max=qdot)
@@ -41,4 +33,4 @@ def run(args: argparse.Namespace) -> int:
             data.trials, c, common.standard_strategies(c, model), qdot_max=qdot
         )
     common.plot_lines(rows, "qdot_max", out / "joint_speed.png", "joint speed limit (rad/s)")
-    return common.finish(out, "joint_speed", "Success against joint speed limit", rows, start)
+    return common.finish(out, "joint_speed", "Success against joint speed limit", rows, study.start)

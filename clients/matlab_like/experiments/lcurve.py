@@ -10,8 +10,6 @@ Writes ``lcurve.{csv,md}``, ``lcurve.png``, ``config.json``.
 from __future__ import annotations
 
 import argparse
-import time
-from pathlib import Path
 
 import numpy as np
 
@@ -30,12 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Errors against L, table and figure."""
-    start = time.perf_counter()
-    out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    data = common.load_study(cfg, cache)
-    print(common.describe(cfg, data.source))
-    common.write_config(cfg, data.dist, data.source, out)
+    study = common.begin(args)
+    out, cache, cfg, data = study.out, study.cache, study.cfg, study.data
     order = np.random.default_rng(cfg.seeds["mccv"]).permutation(len(data.cv))
     n_test = int(round(SPLIT[2] * len(order)))
     cv = common.subset(data.cv, np.sort(order[n_test:]))
@@ -78,4 +72,4 @@ def run(args: argparse.Namespace) -> int:
     ax.grid(alpha=0.3)
     ax.legend()
     common.save_figure(fig, out / "lcurve.png")
-    return common.finish(out, "lcurve", "Error against L (figure 3.6)", rows, start)
+    return common.finish(out, "lcurve", "Error against L (figure 3.6)", rows, study.start)

@@ -9,8 +9,6 @@ on the SNR and runs once. Writes ``snr.{csv,md}``, ``snr.png``, ``config.json``.
 from __future__ import annotations
 
 import argparse
-import time
-from pathlib import Path
 
 from catchsim_client.experiments import common
 
@@ -25,15 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Success of classical and anticipation at each SNR, the oracle once."""
-    start = time.perf_counter()
-    out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    base = common.load_study(cfg, cache)
-    print(common.describe(cfg, base.source))
-    common.write_config(cfg, base.dist, base.source, out)
-    model = common.cached_training(
-        cache, base.cv, base.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
-    ).model
+    study = common.begin(args)
+    out, cache, cfg, base = study.out, study.cache, study.cfg, study.data
+    model = study.training().model
     strategies = common.standard_strategies(cfg, model)
     rows = []
     for snr in QUICK_LEVELS_DB if cfg.quick else LEVELS_DB:
@@ -42,4 +34,4 @@ def run(args: argparse.Namespace) -> int:
         rows += common.run_methods(data.trials, cfg, methods, snr_db=snr)
     oracle = common.run_methods(base.trials, cfg, {"oracle": strategies["oracle"]}, snr_db="any")
     common.plot_lines(rows, "snr_db", out / "snr.png", "trial SNR (dB)")
-    return common.finish(out, "snr", "Success against sensor SNR", rows + oracle, start)
+    return common.finish(out, "snr", "Success against sensor SNR", rows + oracle, study.start)

@@ -13,9 +13,7 @@ uses the layouts the varied data's sweep chose. Writes ``static_thrower.{csv,md}
 from __future__ import annotations
 
 import argparse
-import time
 from dataclasses import replace
-from pathlib import Path
 
 from catchsim_client.control.strategies import AnticipationStrategy
 from catchsim_client.dataset import anticipation_arrays
@@ -35,20 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Train on each thrower, test on both, catch on both."""
-    start = time.perf_counter()
-    out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    varied = common.load_study(cfg, cache)
-    print(common.describe(cfg, varied.source))
-    common.write_config(cfg, varied.dist, varied.source, out)
+    study = common.begin(args)
+    out, cache, cfg, varied = study.out, study.cache, study.cfg, study.data
     static_cfg = replace(cfg, seed=cfg.seed + SEED_OFFSET)
     static_dist = varied.dist.model_copy(update=STATIC)
     static = common.load_study(static_cfg, cache, static_dist, f"{varied.source} + {STATIC}")
-    models = {
-        "varied": common.cached_training(
-            cache, varied.cv, varied.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
-        )
-    }
+    models = {"varied": study.training()}
     sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(models["varied"].best_layout.values())))}
     models["static"] = common.cached_training(
         cache, static.cv, static.test, "two", cfg.L, sweep, cfg.train_workers
@@ -74,4 +64,4 @@ def run(args: argparse.Namespace) -> int:
                 row["position_error_m"] = errors["position_error"]
                 row["velocity_error_mps"] = errors["velocity_error"]
             rows.append(row)
-    return common.finish(out, "static_thrower", "Static against varied thrower", rows, start)
+    return common.finish(out, "static_thrower", "Static against varied thrower", rows, study.start)

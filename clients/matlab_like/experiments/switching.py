@@ -10,8 +10,6 @@ prediction), each swept over 3 to 30 samples at 40 dB. Writes ``switching.{csv,m
 from __future__ import annotations
 
 import argparse
-import time
-from pathlib import Path
 
 from catchsim_client.control.strategies import AnticipationStrategy, ClassicalStrategy
 from catchsim_client.experiments import common
@@ -27,15 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Success of classical against m and of anticipation against k."""
-    start = time.perf_counter()
-    out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    data = common.load_study(cfg, cache)
-    print(common.describe(cfg, data.source))
-    common.write_config(cfg, data.dist, data.source, out)
-    model = common.cached_training(
-        cache, data.cv, data.test, "two", cfg.L, cfg.sweep(), cfg.train_workers
-    ).model
+    study = common.begin(args)
+    out, cfg, data = study.out, study.cfg, study.data
+    model = study.training().model
     rows = []
     for n in QUICK_SAMPLES if cfg.quick else SAMPLES:
         strategies = {
@@ -46,4 +38,6 @@ def run(args: argparse.Namespace) -> int:
         }
         rows += common.run_methods(data.trials, cfg, strategies, samples=n)
     common.plot_lines(rows, "samples", out / "switching.png", "flight samples (m or k)")
-    return common.finish(out, "switching", "Success against start sample m / switch k", rows, start)
+    return common.finish(
+        out, "switching", "Success against start sample m / switch k", rows, study.start
+    )

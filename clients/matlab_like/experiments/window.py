@@ -9,8 +9,6 @@ method then starts 10 samples later), test errors and catching success at 40 dB.
 from __future__ import annotations
 
 import argparse
-import time
-from pathlib import Path
 
 from catchsim_client.control.strategies import AnticipationStrategy
 from catchsim_client.experiments import common
@@ -25,17 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Release errors and anticipation success for each L."""
-    start = time.perf_counter()
-    out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    data = common.load_study(cfg, cache)
-    print(common.describe(cfg, data.source))
-    common.write_config(cfg, data.dist, data.source, out)
+    study = common.begin(args)
+    out, cfg, data = study.out, study.cfg, study.data
     rows = []
     for L in WINDOWS:
-        training = common.cached_training(
-            cache, data.cv, data.test, "two", L, cfg.sweep(), cfg.train_workers
-        )
+        training = study.training(L)
         strategy = AnticipationStrategy(common.FNNRelease(training.model), cfg.switch_k, L)
         row = common.run_methods(data.trials, cfg, {"anticipation": strategy}, L=L)[0]
         rows.append(
@@ -46,4 +38,4 @@ def run(args: argparse.Namespace) -> int:
                 "velocity_error_mps": training.test_errors["velocity_error"],
             }
         )
-    return common.finish(out, "window", "L = 20 against L = 30 hand samples", rows, start)
+    return common.finish(out, "window", "L = 20 against L = 30 hand samples", rows, study.start)
