@@ -13,6 +13,7 @@ time while running, and serves calls in between.
 from __future__ import annotations
 
 import json
+import logging
 import queue
 import threading
 import time
@@ -32,6 +33,7 @@ from catchsim_server.tracker import Tracker
 from catchsim_server.world import World
 
 RunState = Literal["stopped", "running", "paused"]
+log = logging.getLogger(__name__)
 
 
 class StateSink(Protocol):
@@ -248,6 +250,14 @@ class Service:
         self._queue.put(job)
         return future
 
+    def post(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on the service thread, for callers that need no result back (the zenoh
+        transport replies from there); cheaper than :meth:`submit` by a future's signalling.
+
+        An exception ``fn`` raises is logged and otherwise dropped.
+        """
+        self._queue.put(fn)
+
     # the thread ---------------------------------------------------------------------------
     def start_thread(self) -> None:
         """Start the service thread (idempotent)."""
@@ -271,15 +281,16 @@ class Service:
             try:
                 job = self._queue.get(timeout=timeout)
             except queue.Empty:
-                job = None
-                if self.state == "running" and not self.synchronous:
-                    self.advance(1)
-                    deadline += self.scene.physics.control_dt
-                    # after a stall, run on from now instead of racing to catch up
-                    deadline = max(deadline, time.monotonic() - self.scene.physics.control_dt)
+                self.advance(1)
+                deadline += self.scene.physics.control_dt
+                # after a stall, run on from now instead of racing to catch up
+                deadline = max(deadline, time.monotonic() - self.scene.physics.control_dt)
                 continue
             if job is None:
                 continue
-            job()
+            try:
+                job()
+            except Exception:  # a failed reply (client gone) must not stop the service
+                log.exception("service job failed")
             if not free:
                 deadline = time.monotonic() + self.scene.physics.control_dt

@@ -119,7 +119,7 @@ class ZenohTransport:
                 finally:
                     query.drop()
 
-            service.submit(job)
+            service.post(job)
 
         return on_query
 
