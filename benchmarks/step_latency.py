@@ -8,6 +8,8 @@ Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1
 * in process: the service's full command path (prepare, validate, handler, JSON) with no
   transport;
 * zenoh and HTTP: the same command from another process to ``catchsim-server``;
+* the in-process step again with a round trip's idling before each call, for context:
+  the server's thread waits that long between steps and finds its caches cold;
 * raw echoes: a zenoh queryable (replying from a worker thread, as the server does) and an
   async FastAPI route, each returning a payload the size of a step reply.
 
@@ -34,13 +36,18 @@ from catchsim_server.scene import load_scene
 from catchsim_server.service import Service
 
 HERE = Path(__file__).resolve().parent
+IDLE_GAP = 4e-4
+"""s of idling before each call of the context row: about one zenoh round trip."""
 
 
-def timed(fn, n: int, warmup: int = 200) -> list[float]:
+def timed(fn, n: int, warmup: int = 200, gap: float = 0.0) -> list[float]:
+    """Durations (s) of ``n`` calls of ``fn``, with ``gap`` s of idling before each."""
     for _ in range(warmup):
         fn()
     out = []
     for _ in range(n):
+        if gap:
+            time.sleep(gap)
         t0 = time.perf_counter()
         fn()
         out.append(time.perf_counter() - t0)
@@ -112,9 +119,12 @@ def main() -> None:
         times: dict[str, list[float]] = {k: [] for k in figures}
         for fn in figures.values():
             timed(fn, 0, warmup=200)
+        times["idle"] = []
         for _ in range(args.rounds):
             for key, fn in figures.items():
                 times[key] += timed(fn, per_round, warmup=10)
+            # the server's thread idles between calls for a round trip; caches go cold
+            times["idle"] += timed(local_once, per_round, warmup=0, gap=IDLE_GAP)
         z.call("stop", {})
         z.call("start", {})
         wall = time.perf_counter()
@@ -135,6 +145,11 @@ def main() -> None:
     h_ratio = med["hstep"] / (med["hecho"] + med["local"])
     rows = [
         ("in-process step (full command path)", f"{med['local']:.0f} us", ""),
+        (
+            f"  same, after {IDLE_GAP * 1e6:.0f} us idle each (as on the server)",
+            f"{med['idle']:.0f} us",
+            "context",
+        ),
         (f"raw zenoh echo ({size} B)", f"{med['zecho']:.0f} us", "floor"),
         (f"raw FastAPI echo ({size} B)", f"{med['hecho']:.0f} us", "floor"),
         ("zenoh step round trip", f"{med['zstep']:.0f} us", ""),
