@@ -133,7 +133,6 @@ class Service:
         self.task = CatchTask(self.world, self.scene, self.seed)
         self.tracker = Tracker(self.world, self.scene, self.seed)
         self.step_count = 0
-        self.pending = Observation()
 
     @property
     def time(self) -> float:
@@ -161,8 +160,6 @@ class Service:
             out.events.extend(self.task.take_events())
             if self.sinks:
                 self._publish()
-        self.pending.tracker.extend(out.tracker)
-        self.pending.events.extend(out.events)
         return out
 
     def joints(self) -> dict[str, list]:
