@@ -242,9 +242,10 @@ class JointTargets(Request):
         return self
 
 
-def _check_targets(s: Service, t: JointTargets, prefix: str) -> tuple[list[int], np.ndarray]:
+def _joint_slots(s: Service, handles: list[int], prefix: str) -> list[int]:
+    """Positions of controlled-joint handles in the control order; typed error otherwise."""
     slots = []
-    for i, h in enumerate(t.handles):
+    for i, h in enumerate(handles):
         if s.world.object_by_handle(h) is None:
             raise CommandError("not_found", f"no object with handle {h}", f"{prefix}handles.{i}")
         slot = s.world.joint_slot(h)
@@ -253,6 +254,11 @@ def _check_targets(s: Service, t: JointTargets, prefix: str) -> tuple[list[int],
                 "invalid_argument", f"handle {h} is not a controlled joint", f"{prefix}handles.{i}"
             )
         slots.append(slot)
+    return slots
+
+
+def _check_targets(s: Service, t: JointTargets, prefix: str) -> tuple[list[int], np.ndarray]:
+    slots = _joint_slots(s, t.handles, prefix)
     kind = "positions" if t.positions is not None else "velocities"
     values = _bounded(getattr(t, kind), MAX_SPEED, f"{prefix}{kind}", "rad or rad/s")
     return slots, values
@@ -381,16 +387,7 @@ def get_joint_state(s: Service, req: JointStateRequest) -> Joints:
     joints = s.joints()
     if req.handles is None:
         return Joints(**joints)
-    slots = []
-    for i, h in enumerate(req.handles):
-        if s.world.object_by_handle(h) is None:
-            raise CommandError("not_found", f"no object with handle {h}", f"handles.{i}")
-        slot = s.world.joint_slot(h)
-        if slot is None:
-            raise CommandError(
-                "invalid_argument", f"handle {h} is not a controlled joint", f"handles.{i}"
-            )
-        slots.append(slot)
+    slots = _joint_slots(s, req.handles, "")
     return Joints(
         handles=list(req.handles),
         positions=[joints["positions"][k] for k in slots],

@@ -179,6 +179,13 @@ def cases(c: Client) -> list[tuple[str, str, bytes, str, str | None]]:
             "invalid_argument",
             "joint_targets.positions.0",
         ),
+        (
+            "joint state of a body",
+            "get_joint_state",
+            json.dumps({"handles": [j[0], ball]}).encode(),
+            "invalid_argument",
+            "handles.1",
+        ),
         ("unknown field", "reset", b'{"seed": 1, "sneaky": 2}', "invalid_argument", "sneaky"),
         ("negative seed", "reset", b'{"seed": -4}', "invalid_argument", "seed"),
         ("not JSON", "step", b"{n: 1", "invalid_argument", None),
@@ -202,7 +209,14 @@ def cases(c: Client) -> list[tuple[str, str, bytes, str, str | None]]:
     ]
 
 
-@pytest.mark.parametrize("index", range(30))
+CASE_COUNT = 31
+
+
+def test_every_case_is_run(prepared: Client) -> None:
+    assert len(cases(prepared)) == CASE_COUNT
+
+
+@pytest.mark.parametrize("index", range(CASE_COUNT))
 def test_bad_input_is_refused_and_changes_nothing(prepared: Client, index: int) -> None:
     name, command, payload, code, field = cases(prepared)[index]
     if code is None:
