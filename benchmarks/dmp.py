@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+
 from catchsim_client.control.dmp import DMP, DMPStepper, FinalVelocityDMP
 from catchsim_client.control.min_jerk import min_jerk
 

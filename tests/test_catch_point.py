@@ -1,4 +1,5 @@
 import numpy as np
+
 from catchsim_client.control.arm3r import Arm3R
 from catchsim_client.control.catch_point import flight_window, select_catch_point
 from catchsim_client.predictors.parabola import Parabola

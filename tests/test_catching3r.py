@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from catchsim_client.control.arm3r import Arm3R
 from catchsim_client.control.sim3r import (
     results_table,

@@ -7,9 +7,9 @@ import json
 
 import numpy as np
 import pytest
+
 from catchsim_client import dataset
 from catchsim_client.dataset import ThrowDataset, anticipation_arrays, generate
-
 from catchsim_server.thrower import ThrowDistribution, throw_from_seed
 
 

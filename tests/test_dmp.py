@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from catchsim_client.control.dmp import DMP, FinalVelocityDMP, goal_jump_velocity_bound
 from catchsim_client.control.min_jerk import evaluate_quintic, min_jerk, quintic_coefficients
 

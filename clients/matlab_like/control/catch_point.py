@@ -11,9 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from catchsim_client.control.arm3r import Arm3R
 from catchsim_client.predictors.parabola import Parabola
-from numpy.typing import ArrayLike, NDArray
 
 SAMPLE_DT = 2e-3
 # A free least-squares fit can bend upward and never reach the floor; 2 s is longer than

@@ -53,8 +53,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from catchsim_client.control.min_jerk import quintic_coefficients
 from numpy.typing import ArrayLike, NDArray
+
+from catchsim_client.control.min_jerk import quintic_coefficients
 
 __all__ = ["DMP", "DMPStepper", "FinalVelocityDMP", "goal_jump_velocity_bound"]
 

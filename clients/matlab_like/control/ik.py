@@ -10,8 +10,9 @@ threshold. :func:`ik_step` therefore never takes more than the full Newton step
 from __future__ import annotations
 
 import numpy as np
-from catchsim_client.control.arm3r import Arm3R
 from numpy.typing import ArrayLike, NDArray
+
+from catchsim_client.control.arm3r import Arm3R
 
 STOP_TOLERANCE = 2e-3
 # Below this manipulability (m^3; the arm's best posture has 0.0416) the closed-form

@@ -22,13 +22,14 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tqdm import tqdm
+
 from catchsim_client.control.arm3r import Arm3R
 from catchsim_client.control.catch_point import SAMPLE_DT, select_catch_point
 from catchsim_client.control.ik import STOP_TOLERANCE, ik_step
 from catchsim_client.control.strategies import Strategy
 from catchsim_client.control.trial import Trial
-from numpy.typing import ArrayLike, NDArray
-from tqdm import tqdm
 
 CONTROL_DT = 0.01
 CATCH_RADIUS = 0.05

@@ -11,13 +11,13 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
+
 from catchsim_client.control.strategies import Observations
 from catchsim_client.predictors.parabola import Parabola
-from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from catchsim_client.dataset import ThrowDataset
-
     from catchsim_server.thrower import Throw
 
 
