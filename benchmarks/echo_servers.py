@@ -1,42 +1,48 @@
 """Raw echo servers, the floors of ``step_latency.py``: the transport and nothing else.
 
     python benchmarks/echo_servers.py zenoh tcp/127.0.0.1:PORT
+    python benchmarks/echo_servers.py zenoh-polled tcp/127.0.0.1:PORT
     python benchmarks/echo_servers.py http 127.0.0.1:PORT
 
-The zenoh echo hands each query to a worker thread and replies from there, as the scene
-server does; the HTTP echo is an ``async`` FastAPI route returning the request body.
+``zenoh``: a queryable on ``bench/echo/plain`` whose callback replies with the query's
+payload, the plain way. ``zenoh-polled`` (on ``bench/echo/polled``): the scene server's way,
+a queryable channel that one thread pulls from, polling without sleeping for 2 ms after each
+query and blocking in the channel otherwise.
+``http``: an ``async`` FastAPI route returning the request body.
 """
 
 from __future__ import annotations
 
-import queue
 import sys
 import threading
+import time
 
 
-def serve_zenoh(endpoint: str) -> None:
+def serve_zenoh(endpoint: str, polled: bool) -> None:
     import zenoh
 
     from catchsim_server.transports.zenoh_config import zenoh_config
 
     session = zenoh.open(zenoh_config("peer", [endpoint], []))
-    jobs: queue.SimpleQueue = queue.SimpleQueue()
 
-    def worker() -> None:
-        while True:
-            jobs.get()()
+    def echo(query: zenoh.Query) -> None:
+        with query:
+            query.reply(query.key_expr, query.payload.to_bytes())
 
-    def on_query(query: zenoh.Query) -> None:
-        def job() -> None:
-            query.reply("bench/echo", query.payload.to_bytes())
-            query.drop()
-
-        jobs.put(job)
-
-    threading.Thread(target=worker, daemon=True).start()
-    session.declare_queryable("bench/echo", on_query)
+    if not polled:
+        session.declare_queryable("bench/echo/plain", echo)
+        print("echo ready", flush=True)
+        threading.Event().wait()
+    queries = session.declare_queryable("bench/echo/polled", zenoh.handlers.FifoChannel(256))
     print("echo ready", flush=True)
-    threading.Event().wait()
+    while True:
+        echo(queries.recv())
+        busy_until = time.monotonic() + 2e-3
+        while time.monotonic() < busy_until:
+            query = queries.try_recv()
+            if query is not None:
+                echo(query)
+                busy_until = time.monotonic() + 2e-3
 
 
 def serve_http(address: str) -> None:
@@ -65,4 +71,7 @@ def serve_http(address: str) -> None:
 
 if __name__ == "__main__":
     kind, where = sys.argv[1], sys.argv[2]
-    serve_zenoh(where) if kind == "zenoh" else serve_http(where)
+    if kind == "http":
+        serve_http(where)
+    else:
+        serve_zenoh(where, polled=kind == "zenoh-polled")

@@ -10,11 +10,13 @@ Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1
 * zenoh and HTTP: the same command from another process to ``catchsim-server``;
 * the in-process step again with a round trip's idling before each call, for context:
   the server's thread waits that long between steps and finds its caches cold;
-* raw echoes: a zenoh queryable (replying from a worker thread, as the server does) and an
-  async FastAPI route, each returning a payload the size of a step reply.
+* raw echoes, each returning a payload the size of a step reply: a zenoh queryable
+  replying from its callback (the plain way), one served the server's way (a channel
+  pulled by one thread that busy-polls after each query), and an async FastAPI route.
 
-Targets: zenoh step <= 1.3 x (zenoh echo + in-process step); HTTP step <= 1.3 x (FastAPI
-echo + in-process step); sim seconds per wall second over zenoh >= 25.
+Targets: zenoh step <= 1.3 x (zenoh echo + in-process step), taking the faster of the two
+zenoh echoes; HTTP step <= 1.3 x (FastAPI echo + in-process step); sim seconds per wall
+second over zenoh >= 25.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import httpx
@@ -89,17 +92,25 @@ def main() -> None:
     payload = json.dumps({"pad": "x" * (size - 11)}).encode()
 
     zport, hport = free_port(), free_port()
+    pport = free_port()
     zecho = start_echo("zenoh", f"tcp/127.0.0.1:{zport}")
+    pecho = start_echo("zenoh-polled", f"tcp/127.0.0.1:{pport}")
     hecho = start_echo("http", f"127.0.0.1:{hport}")
     srv = EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]).start()
     try:
-        echo_wire = ZenohWire([f"tcp/127.0.0.1:{zport}"], scene="bench")
+        echo_wire = ZenohWire([f"tcp/127.0.0.1:{zport}", f"tcp/127.0.0.1:{pport}"], scene="bench")
         time.sleep(0.3)
-        querier = echo_wire.session.declare_querier("bench/echo", timeout=5)
+        queriers = [
+            echo_wire.session.declare_querier(f"bench/echo/{kind}", timeout=5)
+            for kind in ("plain", "polled")
+        ]
 
-        def zecho_once() -> None:
-            for reply in querier.get(payload=payload):
-                reply.ok.payload.to_bytes()
+        def echo_once(querier) -> Callable[[], None]:
+            def once() -> None:
+                for reply in querier.get(payload=payload):
+                    reply.ok.payload.to_bytes()
+
+            return once
 
         echo_http = httpx.Client(base_url=f"http://127.0.0.1:{hport}", trust_env=False)
         z = ZenohWire([srv.zenoh_endpoint], client_id="bench")
@@ -111,7 +122,8 @@ def main() -> None:
         )
         figures = {
             "local": local_once,
-            "zecho": zecho_once,
+            "zecho": echo_once(queriers[0]),
+            "pecho": echo_once(queriers[1]),
             "hecho": lambda: echo_http.post("/echo", content=payload).content,
             "zstep": lambda: z.call("step", {"n": 1}),
             "hstep": lambda: h.post("/v1/step", content=raw_step).content,
@@ -131,17 +143,20 @@ def main() -> None:
         for _ in range(args.steps):
             z.call("step", {"n": 1})
         realtime = args.steps * 0.01 / (time.perf_counter() - wall)
-        querier.undeclare()
+        for querier in queriers:
+            querier.undeclare()
         for closable in (echo_wire, echo_http, z, h):
             closable.close()
     finally:
         zecho.terminate()
+        pecho.terminate()
         hecho.terminate()
         srv.stop()
         local.close()
 
     med = {k: statistics.median(v) * 1e6 for k, v in times.items()}
-    z_ratio = med["zstep"] / (med["zecho"] + med["local"])
+    z_floor = min(med["zecho"], med["pecho"])
+    z_ratio = med["zstep"] / (z_floor + med["local"])
     h_ratio = med["hstep"] / (med["hecho"] + med["local"])
     rows = [
         ("in-process step (full command path)", f"{med['local']:.0f} us", ""),
@@ -150,11 +165,12 @@ def main() -> None:
             f"{med['idle']:.0f} us",
             "context",
         ),
-        (f"raw zenoh echo ({size} B)", f"{med['zecho']:.0f} us", "floor"),
+        (f"raw zenoh echo, callback ({size} B)", f"{med['zecho']:.0f} us", "floor"),
+        (f"raw zenoh echo, polled channel ({size} B)", f"{med['pecho']:.0f} us", "floor"),
         (f"raw FastAPI echo ({size} B)", f"{med['hecho']:.0f} us", "floor"),
         ("zenoh step round trip", f"{med['zstep']:.0f} us", ""),
         ("HTTP step round trip", f"{med['hstep']:.0f} us", ""),
-        ("zenoh step / (zenoh echo + in-process)", f"{z_ratio:.2f} x", "<= 1.3 x"),
+        ("zenoh step / (faster echo + in-process)", f"{z_ratio:.2f} x", "<= 1.3 x"),
         ("HTTP step / (FastAPI echo + in-process)", f"{h_ratio:.2f} x", "<= 1.3 x"),
         ("catch_6dof over zenoh, 100 Hz, no camera", f"{realtime:.1f} x real time", ">= 25 x"),
     ]

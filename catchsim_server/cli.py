@@ -10,6 +10,7 @@ come from the environment variable ``CATCHSIM_TOKEN``.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import socket
 import sys
@@ -76,6 +77,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds the control lease outlives its holder's last command",
     )
     p.add_argument(
+        "--busy-poll",
+        type=_non_negative,
+        default=2e-3,
+        metavar="SECONDS",
+        help="after each zenoh call, poll for the next one this long without sleeping: a "
+        "client stepping faster than this gets about half the round trip, for one core "
+        "kept busy meanwhile (0: never spin; default: 0.002)",
+    )
+    p.add_argument(
         "--camera",
         choices=["scene", "off", "ideal", "render"],
         default="scene",
@@ -88,6 +98,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="start in free-running (real-time) mode instead of synchronous",
     )
     return p
+
+
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, not {text}")
+    return value
 
 
 def _bind(host: str, port: int) -> socket.socket:
@@ -130,13 +147,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     from catchsim_server.service import Service
 
     try:
-        service = Service(scene, seed=args.seed, token=args.token, lease_timeout=args.lease_timeout)
+        service = Service(
+            scene,
+            seed=args.seed,
+            token=args.token,
+            lease_timeout=args.lease_timeout,
+            busy_poll=args.busy_poll,
+        )
     except ValueError as exc:
         return _fail(f"bad scene: {exc}")
     service.synchronous = not args.free_running
     service.start_thread()
 
-    session = None
+    session = transport = None
     zenoh_desc = "off"
     if not args.no_zenoh:
         import zenoh
@@ -152,7 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except zenoh.ZError as exc:
             service.close()
             return _fail(f"cannot open zenoh on {', '.join(listen)}: {exc}")
-        ZenohTransport(service, session)
+        transport = ZenohTransport(service, session)
         zenoh_desc = ",".join(listen)
 
     ready = f"catchsim-server ready scene={scene.id} zenoh={zenoh_desc}"
@@ -165,6 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if transport is not None:
+            transport.close()
         if session is not None:
             session.close()
         service.close()

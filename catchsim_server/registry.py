@@ -2,8 +2,9 @@
 
 A :class:`Command` is a name, a request model, a response model and a handler taking the
 service. Transports never see handlers: they hand raw JSON bytes and call metadata (token,
-client id) to :func:`prepare`, which authenticates, bounds the size, parses and validates in
-the transport's thread, and then run the returned call on the service thread.
+client id) to :func:`prepare`, which authenticates, bounds the size, parses and validates,
+and run the returned call on the service thread (HTTP prepares in its event loop, zenoh on
+the service thread itself).
 """
 
 from __future__ import annotations

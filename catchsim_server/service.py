@@ -1,8 +1,11 @@
 """The scene service: owns the world, the catching task and the tracker, on one thread.
 
 Every simulation change happens on the service thread (PyBullet is not thread-safe).
-Transports submit prepared calls (:func:`catchsim_server.registry.prepare`) with
-:meth:`Service.submit`; the thread runs them in arrival order, between physics steps.
+Transports hand it prepared calls (:func:`catchsim_server.registry.prepare`) in one of two
+ways: pushed with :meth:`Service.submit` (HTTP), or pulled by a poller the thread calls
+between jobs (:meth:`Service.add_poller`, zenoh). Pulling lets a zenoh query reach the
+thread without a thread switch and lets the thread stay hot while a client steps it: a
+step round trip costs about half as much as when the thread sleeps between calls.
 
 Lifecycle: ``stopped`` (initial; ``stop`` also restores the scene) -> ``start`` ->
 ``running`` <-> ``paused``. Synchronous mode (the default): the world advances only on
@@ -35,6 +38,13 @@ from catchsim_server.world import World
 RunState = Literal["stopped", "running", "paused"]
 log = logging.getLogger(__name__)
 
+IDLE_POLL = 5e-4
+"""s between looks at the call sources while the thread waits on its queue instead."""
+PUSH_WINDOW = 1.0
+"""s after a submitted (HTTP) call during which the thread waits on its queue, where the
+next submitted call wakes it for free, rather than in a call source, where it would need
+a wake-up message (about 150 us)."""
+
 
 class StateSink(Protocol):
     """Something that receives the per-step state (a zenoh publisher, a WebSocket hub)."""
@@ -42,6 +52,26 @@ class StateSink(Protocol):
     def wants(self) -> bool: ...
 
     def send(self, state: dict[str, Any]) -> None: ...
+
+
+class CallSource(Protocol):
+    """A transport's queue of calls that the service thread pulls and serves itself (zenoh).
+
+    Every method runs on the service thread except :meth:`wake`.
+    """
+
+    def poll(self) -> bool:
+        """Serve the oldest waiting call, if any; return whether there was one."""
+        ...
+
+    def wait(self) -> bool:
+        """Block until a call or a :meth:`wake` arrives; serve the call; return whether one
+        was served."""
+        ...
+
+    def wake(self) -> None:
+        """Make a :meth:`wait` in progress return soon (any thread)."""
+        ...
 
 
 @dataclass
@@ -96,6 +126,9 @@ class Service:
         Shared token every call must present.
     lease_timeout : float, s
         How long the control lease outlives a holder's last control command.
+    busy_poll : float, s
+        How long the thread keeps polling without sleeping after a polled call (0: never
+        spin). It costs one core while a client steps the server faster than this.
     """
 
     version = __version__
@@ -106,11 +139,13 @@ class Service:
         seed: int = 0,
         token: str | None = None,
         lease_timeout: float = 10.0,
+        busy_poll: float = 2e-3,
     ) -> None:
         load_builtin_commands()
         self.scene = scene
         self.token = token
         self.lease = Lease(lease_timeout)
+        self.busy_poll = busy_poll
         self.world = World(scene)
         self.signals: dict[str, float | int | str] = {}
         self.state: RunState = "stopped"
@@ -119,6 +154,8 @@ class Service:
         self.sample_listeners: list[Callable[[dict[str, Any]], None]] = []
         self.caller = "anonymous"
         self._queue: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
+        self._sources: tuple[CallSource, ...] = ()
+        self._blocked_in: CallSource | None = None
         self._thread: threading.Thread | None = None
         self._closed = False
         self.restore(seed)
@@ -245,15 +282,29 @@ class Service:
                     future.set_exception(exc)
 
         self._queue.put(job)
+        if self._blocked_in is not None:
+            self._blocked_in.wake()
         return future
 
-    def post(self, fn: Callable[[], None]) -> None:
-        """Run ``fn`` on the service thread, for callers that need no result back (the zenoh
-        transport replies from there); cheaper than :meth:`submit` by a future's signalling.
+    def add_source(self, source: CallSource) -> None:
+        """Have the service thread pull calls from ``source`` between its other jobs.
 
-        An exception ``fn`` raises is logged and otherwise dropped.
+        After a pulled call the thread keeps polling, without sleeping, for ``busy_poll``
+        seconds. Then, with a single source in synchronous mode and no submitted call in the
+        last :data:`PUSH_WINDOW` seconds, it blocks in ``source.wait()`` (:meth:`submit`
+        wakes it); otherwise it waits on its queue and looks at the sources every
+        :data:`IDLE_POLL` seconds. An exception a source raises is logged and dropped.
         """
-        self._queue.put(fn)
+        self._sources = (*self._sources, source)
+        self._queue.put(None)  # a thread blocked on the queue alone must start pulling
+
+    def remove_source(self, source: CallSource) -> None:
+        """Stop pulling from ``source``; return once the thread no longer waits in it."""
+        self._sources = tuple(s for s in self._sources if s is not source)
+        deadline = time.monotonic() + 1.0
+        while self._blocked_in is source and time.monotonic() < deadline:
+            source.wake()
+            time.sleep(1e-3)
 
     # the thread ---------------------------------------------------------------------------
     def start_thread(self) -> None:
@@ -266,28 +317,71 @@ class Service:
         """Stop the thread and disconnect physics."""
         self._closed = True
         self._queue.put(None)
+        for source in self._sources:
+            source.wake()
         if self._thread is not None:
             self._thread.join(timeout=5)
         self.world.close()
 
+    def _pull(self, pull: Callable[[], bool]) -> bool:
+        try:
+            return pull()
+        except Exception:
+            log.exception("pulled call failed")
+            return True
+
+    def _run_job(self, job: Callable[[], None]) -> None:
+        try:
+            job()
+        except Exception:  # a failed reply (client gone) must not stop the service
+            log.exception("service job failed")
+
+    def _take(self, timeout: float | None) -> Callable[[], None] | None:
+        try:
+            if timeout == 0.0:
+                return self._queue.get_nowait()
+            return self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def _block(self, source: CallSource) -> tuple[bool, Callable[[], None] | None]:
+        """Wait in ``source`` unless a job is queued: (whether it served a call, the job)."""
+        self._blocked_in = source
+        try:
+            # submit() puts, then looks at _blocked_in: a job put before we set it is here
+            job = self._take(0.0)
+            return (False, job) if job is not None else (self._pull(source.wait), None)
+        finally:
+            self._blocked_in = None
+
     def _loop(self) -> None:
+        control_dt = self.scene.physics.control_dt
         deadline = time.monotonic()
+        busy_until = pushed_until = 0.0
         while not self._closed:
+            now = time.monotonic()
             free = self.state == "running" and not self.synchronous
-            timeout = max(0.0, deadline - time.monotonic()) if free else None
-            try:
-                job = self._queue.get(timeout=timeout)
-            except queue.Empty:
+            if free and now >= deadline:
                 self.advance(1)
-                deadline += self.scene.physics.control_dt
                 # after a stall, run on from now instead of racing to catch up
-                deadline = max(deadline, time.monotonic() - self.scene.physics.control_dt)
+                deadline = max(deadline + control_dt, now - control_dt)
                 continue
-            if job is None:
-                continue
-            try:
-                job()
-            except Exception:  # a failed reply (client gone) must not stop the service
-                log.exception("service job failed")
+            sources = self._sources
+            pulled = any([self._pull(source.poll) for source in sources])
+            if not pulled:
+                if now < busy_until:
+                    job = self._take(0.0)
+                elif len(sources) == 1 and not free and now >= pushed_until:
+                    pulled, job = self._block(sources[0])
+                else:
+                    timeout = IDLE_POLL if sources else None
+                    if free:
+                        timeout = min(timeout or control_dt, deadline - now)
+                    job = self._take(timeout)
+                if job is not None:
+                    self._run_job(job)
+                    pushed_until = time.monotonic() + PUSH_WINDOW
+            if pulled:
+                busy_until = time.monotonic() + self.busy_poll
             if not free:
-                deadline = time.monotonic() + self.scene.physics.control_dt
+                deadline = time.monotonic() + control_dt

@@ -98,3 +98,9 @@ def test_help_lists_the_contract_flags() -> None:
         "--seed",
     ):
         assert flag in done.stdout
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "soon"])
+def test_bad_busy_poll_fails_clearly(value: str) -> None:
+    done = run_cli("--busy-poll", value, "--no-zenoh")
+    assert done.returncode != 0 and "--busy-poll" in done.stderr

@@ -1,15 +1,18 @@
 """zenoh transport, generated from the command registry.
 
-* queryable ``catchsim/<scene>/cmd/<command>`` per command: JSON request payload, JSON reply,
-  or an error reply whose payload is the error body;
+* queries on ``catchsim/<scene>/cmd/<command>``: JSON request payload, JSON reply, or an
+  error reply whose payload is the error body;
 * ``catchsim/<scene>/state``: the per-step state, published every control step while a
   subscriber matches (dropped, not queued, under congestion: latest state wins);
 * ``catchsim/<scene>/tracker``: each tracker sample as it is produced (blocking congestion
   control, since samples must not be lost).
 
 Call metadata travels in the query attachment as JSON: ``{"token": ..., "client": ...}``.
-The zenoh callback parses and validates in zenoh's thread; the call itself runs on the
-service thread, which replies and finishes the query.
+One queryable on ``catchsim/<scene>/cmd/*`` queues queries in a channel that the service
+thread pulls from (:meth:`Service.add_source`): it parses, runs, replies and finishes each
+query itself, and blocks in the channel when idle; an HTTP call wakes it with a query only
+this session sees. A Python callback in zenoh's thread would have to take the GIL and wake the
+service thread, which together cost more than the step they carry.
 """
 
 from __future__ import annotations
@@ -22,6 +25,11 @@ import zenoh
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import REGISTRY, CallMeta, prepare
 from catchsim_server.service import Service
+
+QUERY_QUEUE = 256
+"""Queries waiting for the service thread; more make zenoh hold back the senders."""
+WAKE = "_wake"
+"""Command name of the session-local query that wakes the service thread (not a command)."""
 
 
 def key_prefix(scene_id: str) -> str:
@@ -75,12 +83,11 @@ class ZenohTransport:
         self.service = service
         self.session = session
         prefix = key_prefix(service.scene.id)
-        self._queryables = [
-            session.declare_queryable(
-                f"{prefix}/cmd/{name}", self._handler(name, f"{prefix}/cmd/{name}")
-            )
-            for name in REGISTRY
-        ]
+        self._queries = session.declare_queryable(
+            f"{prefix}/cmd/*", zenoh.handlers.FifoChannel(QUERY_QUEUE)
+        )
+        self._reply_keys = {name: zenoh.KeyExpr(f"{prefix}/cmd/{name}") for name in REGISTRY}
+        self._wake_key = zenoh.KeyExpr(f"{prefix}/cmd/{WAKE}")
         self.state_sink = _Publisher(
             session.declare_publisher(
                 f"{prefix}/state", congestion_control=zenoh.CongestionControl.DROP
@@ -91,37 +98,42 @@ class ZenohTransport:
         )
         service.sinks.append(self.state_sink)
         service.sample_listeners.append(self._publish_sample)
+        service.add_source(self)
 
     def _publish_sample(self, sample: dict[str, Any]) -> None:
         if self._tracker.matching_status.matching:
             self._tracker.put(json.dumps(sample, separators=(",", ":")))
 
-    def _handler(self, name: str, key: str):
-        service = self.service
+    def poll(self) -> bool:
+        """Serve the oldest waiting query, if any (service thread only)."""
+        query = self._queries.try_recv()
+        return query is not None and self._serve(query)
 
-        def on_query(query: zenoh.Query) -> None:
+    def wait(self) -> bool:
+        """Block until a query arrives and serve it (service thread only)."""
+        return self._serve(self._queries.recv())
+
+    def wake(self) -> None:
+        """Make :meth:`wait` return: a query only this session sees (refused as no command)."""
+        self.session.get(self._wake_key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+
+    def _serve(self, query: zenoh.Query) -> bool:
+        with query:
+            name = str(query.key_expr).rsplit("/", 1)[-1]
             payload = query.payload
             raw = payload.to_bytes() if payload is not None else b""
+            service = self.service
             try:
                 call = prepare(name, raw, meta_from_attachment(query.attachment), service.token)
             except CommandError as exc:
                 query.reply_err(json.dumps(exc.body()))
-                query.drop()
-                return
-
-            def job() -> None:
-                error, body = service.run_json(call)
-                try:
-                    if error is None:
-                        query.reply(key, body)
-                    else:
-                        query.reply_err(body)
-                finally:
-                    query.drop()
-
-            service.post(job)
-
-        return on_query
+                return name != WAKE
+            error, body = service.run_json(call)
+            if error is None:
+                query.reply(self._reply_keys[name], body)
+            else:
+                query.reply_err(body)
+        return True
 
     def close(self) -> None:
         """Undeclare the transport's entities (the session stays open)."""
@@ -129,7 +141,7 @@ class ZenohTransport:
             self.service.sinks.remove(self.state_sink)
         if self._publish_sample in self.service.sample_listeners:
             self.service.sample_listeners.remove(self._publish_sample)
-        for q in self._queryables:
-            q.undeclare()
+        self.service.remove_source(self)
+        self._queries.undeclare()
         self.state_sink.publisher.undeclare()
         self._tracker.undeclare()
