@@ -293,7 +293,8 @@ class Service:
         seconds. Then, with a single source in synchronous mode and no submitted call in the
         last :data:`PUSH_WINDOW` seconds, it blocks in ``source.wait()`` (:meth:`submit`
         wakes it); otherwise it waits on its queue and looks at the sources every
-        :data:`IDLE_POLL` seconds. An exception a source raises is logged and dropped.
+        :data:`IDLE_POLL` seconds. A source that raises is logged and no longer pulled from
+        (the source handles failures of single calls itself).
         """
         self._sources = (*self._sources, source)
         self._queue.put(None)  # a thread blocked on the queue alone must start pulling
@@ -323,12 +324,13 @@ class Service:
             self._thread.join(timeout=5)
         self.world.close()
 
-    def _pull(self, pull: Callable[[], bool]) -> bool:
+    def _pull(self, source: CallSource, pull: Callable[[], bool]) -> bool:
         try:
             return pull()
-        except Exception:
-            log.exception("pulled call failed")
-            return True
+        except Exception:  # a broken source must not stop the service, nor spin it
+            log.exception("call source failed; no longer pulling from it")
+            self._sources = tuple(s for s in self._sources if s is not source)
+            return False
 
     def _run_job(self, job: Callable[[], None]) -> None:
         try:
@@ -350,7 +352,7 @@ class Service:
         try:
             # submit() puts, then looks at _blocked_in: a job put before we set it is here
             job = self._take(0.0)
-            return (False, job) if job is not None else (self._pull(source.wait), None)
+            return (False, job) if job is not None else (self._pull(source, source.wait), None)
         finally:
             self._blocked_in = None
 
@@ -367,7 +369,7 @@ class Service:
                 deadline = max(deadline + control_dt, now - control_dt)
                 continue
             sources = self._sources
-            pulled = any([self._pull(source.poll) for source in sources])
+            pulled = any([self._pull(source, source.poll) for source in sources])
             if not pulled:
                 if now < busy_until:
                     job = self._take(0.0)

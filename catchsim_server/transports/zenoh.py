@@ -18,6 +18,7 @@ service thread, which together cost more than the step they carry.
 from __future__ import annotations
 
 import json
+import logging
 from typing import Any
 
 import zenoh
@@ -25,6 +26,8 @@ import zenoh
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import REGISTRY, CallMeta, prepare
 from catchsim_server.service import Service
+
+log = logging.getLogger(__name__)
 
 QUERY_QUEUE = 256
 """Queries waiting for the service thread; more make zenoh hold back the senders."""
@@ -125,15 +128,17 @@ class ZenohTransport:
             service = self.service
             try:
                 call = prepare(name, raw, meta_from_attachment(query.attachment), service.token)
+                error, body = service.run_json(call)
             except CommandError as exc:
-                query.reply_err(json.dumps(exc.body()))
-                return name != WAKE
-            error, body = service.run_json(call)
-            if error is None:
-                query.reply(self._reply_keys[name], body)
-            else:
-                query.reply_err(body)
-        return True
+                error, body = exc, json.dumps(exc.body()).encode()
+            try:
+                if error is None:
+                    query.reply(self._reply_keys[name], body)
+                else:
+                    query.reply_err(body)
+            except zenoh.ZError:  # the caller is gone; the call has run all the same
+                log.warning("could not reply to '%s'", name, exc_info=True)
+        return name != WAKE
 
     def close(self) -> None:
         """Undeclare the transport's entities (the session stays open)."""
