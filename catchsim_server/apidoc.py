@@ -64,7 +64,7 @@ def reference() -> str:
         "",
         "Generated from the command registry by `python -m catchsim_server.apidoc`; do not",
         "edit by hand. Every command is served as `POST /v1/<command>` (HTTP) and as the",
-        "zenoh queryable `catchsim/<scene>/cmd/<command>`, with the same JSON fields. Units",
+        "zenoh query on `catchsim/<scene>/cmd/<command>`, with the same JSON fields. Units",
         "are SI (m, s, rad, m/s, rad/s), frames are world, quaternions are (x, y, z, w).",
         "Commands marked *control* need the control lease (taken implicitly by the first",
         "such command of a client, renewed by each, lapsing after `--lease-timeout` s).",
