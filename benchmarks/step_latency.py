@@ -134,6 +134,8 @@ def main() -> None:
         times["idle"] = []
         for _ in range(args.rounds):
             for key, fn in figures.items():
+                # let the previous block's busy-polling end before this one starts
+                time.sleep(0.01)
                 times[key] += timed(fn, per_round, warmup=10)
             # the server's thread idles between calls for a round trip; caches go cold
             times["idle"] += timed(local_once, per_round, warmup=0, gap=IDLE_GAP)

@@ -2,10 +2,10 @@
 
 Every simulation change happens on the service thread (PyBullet is not thread-safe).
 Transports hand it prepared calls (:func:`catchsim_server.registry.prepare`) in one of two
-ways: pushed with :meth:`Service.submit` (HTTP), or pulled by a poller the thread calls
-between jobs (:meth:`Service.add_poller`, zenoh). Pulling lets a zenoh query reach the
-thread without a thread switch and lets the thread stay hot while a client steps it: a
-step round trip costs about half as much as when the thread sleeps between calls.
+ways: pushed with :meth:`Service.submit` (HTTP), or pulled by the thread itself from a
+:class:`CallSource` (:meth:`Service.add_source`, zenoh). Pulling lets a zenoh query reach
+the thread without a Python callback in another thread, and lets the thread stay awake
+while a client steps it: a zenoh step round trip costs about half as much.
 
 Lifecycle: ``stopped`` (initial; ``stop`` also restores the scene) -> ``start`` ->
 ``running`` <-> ``paused``. Synchronous mode (the default): the world advances only on
@@ -319,7 +319,10 @@ class Service:
         self._closed = True
         self._queue.put(None)
         for source in self._sources:
-            source.wake()
+            try:
+                source.wake()
+            except Exception:  # its transport is already gone: the thread is not inside
+                log.debug("could not wake a call source", exc_info=True)
         if self._thread is not None:
             self._thread.join(timeout=5)
         self.world.close()
