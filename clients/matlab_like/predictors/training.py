@@ -107,7 +107,9 @@ def batch_data(
     Returns
     -------
     dict of Tensor
-        ``X (N, n_in)`` and ``XT (n_in, N)``: X scaled by ``mapminmax`` over all N rows.
+        ``X (N, n_in + 1)``: X scaled by ``mapminmax`` over all N rows, then a column of
+        ones, so that the input-weight-gradient GEMM also sums the bias gradient; ``XT
+        (n_in + 1, N)`` its transpose, so that the hidden GEMM also adds the bias.
         ``gain, offset (B, n_in)``: network b's inputs are ``gain[b] * X + offset[b]``.
         ``T (B, O, N)``: targets. ``w_train, w_val (B, O, N)``: loss weights, 1 / (rows x
         outputs) on a network's real outputs and split rows, else 0. ``mask (B, O)``: 1 on
@@ -125,7 +127,7 @@ def batch_data(
         per_row = rows / (rows.sum(1, keepdims=True) * mask.sum(1, keepdims=True))
         return mask[:, :, None] * per_row[:, None, :]
 
-    Xs = common.transform(X)
+    Xs = np.column_stack([common.transform(X), np.ones(len(X))])
     arrays = {
         "X": Xs,
         "XT": np.ascontiguousarray(Xs.T),
@@ -160,21 +162,18 @@ def _hidden(data: Data, W1: Tensor, b1: Tensor) -> Tensor:
     Also the hidden layer's directional derivative, given a direction's input weights.
     """
     B, H, n_in = W1.shape
-    gain, offset = data["gain"], data["offset"]
-    bias = torch.baddbmm(b1.unsqueeze(2), W1, offset.unsqueeze(2))
-    folded = (W1 * gain.unsqueeze(1)).view(B * H, n_in)
-    return torch.addmm(bias.view(B * H, 1), folded, data["XT"]).view(B, H, -1)
+    bias = torch.baddbmm(b1.unsqueeze(2), W1, data["offset"].unsqueeze(2))
+    folded = torch.cat([W1 * data["gain"].unsqueeze(1), bias], 2).view(B * H, n_in + 1)
+    return torch.mm(folded, data["XT"]).view(B, H, -1)
 
 
-def _input_grad(data: Data, dA: Tensor) -> tuple[Tensor, Tensor]:
-    """Gradients of W1 and b1 from the pre-activation gradients ``dA (B, H, N)``."""
-    B, H, N = dA.shape
-    db1 = dA.sum(2)
-    raw = torch.mm(dA.view(B * H, N), data["X"]).view(B, H, -1)
-    dW1 = raw.mul_(data["gain"].unsqueeze(1)).addcmul_(
-        db1.unsqueeze(2), data["offset"].unsqueeze(1)
-    )
-    return dW1, db1
+def _input_grad(data: Data, raw: Tensor) -> tuple[Tensor, Tensor]:
+    """Gradients of W1 and b1 from ``raw = dA @ X`` (B, H, n_in + 1), ``dA`` the
+    pre-activation gradients (B, H, N); the ones column of X gives the bias gradient."""
+    n_in = raw.shape[2] - 1
+    db1 = raw[:, :, n_in].contiguous()
+    dW1 = raw[:, :, :n_in].mul(data["gain"].unsqueeze(1))
+    return dW1.addcmul_(db1.unsqueeze(2), data["offset"].unsqueeze(1)), db1
 
 
 def _output(data: Data, Z: Tensor, W2: Tensor, b2: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -228,7 +227,8 @@ class BatchedMLP:
             Z = _hidden(data, W1, b1).tanh_()
             loss, _, dY = _output(data, Z, W2, b2)
             dA = torch.ops.aten.tanh_backward(torch.bmm(W2.transpose(1, 2), dY), Z)
-            grads = [*_input_grad(data, dA), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
+            raw = torch.mm(dA.flatten(0, 1), data["X"]).view(*dA.shape[:2], -1)
+            grads = [*_input_grad(data, raw), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
         for p, g in zip(self.params, grads, strict=True):
             p.grad = g
         return loss
@@ -246,18 +246,47 @@ class MLPLine:
     ``P`` follows accepted steps and is recomputed exactly every ``refresh`` moves,
     bounding the rounding drift. The values are those of full evaluations up to rounding.
 
+    A trial point is evaluated about ``chunk_bytes`` of activations (some networks) at a
+    time, in scratch buffers kept from call to call and reused from chunk to chunk, so a
+    large batch needs no whole-batch temporaries and no fresh allocation per epoch (chunks
+    of 1 to 4 MB measured as fast as none at 40 and 400 networks). The scratch activations
+    carry a row of ones, so each output-layer product also adds the output bias and each
+    output-weight gradient also sums the bias gradient.
+
     Attributes
     ----------
     val : Tensor, shape (B,)
         Validation MSE at the current weights.
     """
 
-    def __init__(self, model: BatchedMLP, data: Data, refresh: int = 50) -> None:
-        self.model, self.data, self.refresh = model, data, refresh
+    def __init__(
+        self, model: BatchedMLP, data: Data, refresh: int = 50, chunk_bytes: int = 1 << 22
+    ) -> None:
+        self.model, self.refresh, self.chunk_bytes = model, refresh, chunk_bytes
         self.moves = 0
         self.direction: list[Tensor] = []
+        self._set_data(data)
         self._exact()
         self.val = model.mse(data)[1]
+
+    def _set_data(self, data: Data) -> None:
+        self.data = data
+        T = data["T"]
+        B, n_out, N = T.shape
+        H = self.model.params[0].shape[1]
+        size = min(B, max(1, self.chunk_bytes // (H * N * T.element_size())))
+        self.chunks = [slice(i, min(i + size, B)) for i in range(0, B, size)]
+        # Doubling is exact, so dE/dY = err * (2 w_train) has the bits of 2 (err w_train).
+        self.w_grad = 2.0 * data["w_train"]
+        # Per network, its (O N) squared errors times these two columns are its training and
+        # validation MSE: one bmm in place of two weighted sums. The columns are stored as
+        # rows, the layout in which MKL's batched product is fast (10x at 40 x 3 x 1000).
+        w_loss = torch.stack([data["w_train"], data["w_val"]], 1)
+        self.w_loss = w_loss.view(B, 2, n_out * N).transpose(1, 2)
+        # [Z; 1] for the evaluation, [Z; (1 - Z^2) Q; 1] for the slope.
+        self.Z1 = T.new_ones(size, H + 1, N)
+        self.dZ = T.new_empty(size, H, N)
+        self.S = T.new_ones(size, 2 * H + 1, N)
 
     def _exact(self) -> None:
         W1, b1 = (p.detach() for p in self.model.params[:2])
@@ -268,7 +297,7 @@ class MLPLine:
         self.Q = _hidden(self.data, direction[0], direction[1])
 
     def _output_weights(self, step: Tensor | None) -> tuple[Tensor, Tensor]:
-        """Output weights ``W2 (B, O, H)`` and ``b2 (B, O)`` at ``w + step d``."""
+        """Output weights ``W2 (B, n_out, H)`` and ``b2 (B, n_out)`` at ``w + step d``."""
         _, _, W2, b2 = (p.detach() for p in self.model.params)
         if step is None:
             return W2, b2
@@ -279,27 +308,55 @@ class MLPLine:
 
     def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
         W2, b2 = self._output_weights(step)
-        A = self.P if step is None else torch.addcmul(self.P, step.view(-1, 1, 1), self.Q)
-        Z = torch.tanh(A)
-        loss, val, dY = _output(self.data, Z, W2, b2)
-        dZ = torch.bmm(W2.transpose(1, 2), dY)
-        dA = torch.ops.aten.tanh_backward.grad_input(dZ, Z, grad_input=dZ)
-        grads = [*_input_grad(self.data, dA), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
+        W2b = torch.cat([W2, b2.unsqueeze(2)], 2)
+        P, X, T = self.P, self.data["X"], self.data["T"]
+        B, H, N = P.shape
+        n_out = W2.shape[1]
+        A = P if step is None else torch.empty_like(P)
+        losses = P.new_empty(B, 1, 2)
+        raw = P.new_empty(B, H, X.shape[1])
+        dW2b = torch.empty_like(W2b)
+        for s in self.chunks:
+            n = s.stop - s.start
+            Z1, Z, dZ = self.Z1[:n], self.Z1[:n, :H], self.dZ[:n]
+            if step is not None:
+                torch.addcmul(P[s], step[s].view(-1, 1, 1), self.Q[s], out=A[s])
+            torch.tanh(A[s], out=Z)
+            dY = torch.bmm(W2b[s], Z1).sub_(T[s])
+            torch.bmm(dY.square().view(n, 1, n_out * N), self.w_loss[s], out=losses[s])
+            dY.mul_(self.w_grad[s])
+            torch.bmm(W2[s].transpose(1, 2), dY, out=dZ)
+            torch.ops.aten.tanh_backward.grad_input(dZ, Z, grad_input=dZ)
+            torch.mm(dZ.view(n * H, N), X, out=raw[s].view(n * H, -1))
+            torch.bmm(dY, Z1.transpose(1, 2), out=dW2b[s])
         if step is not None:
-            self._pending = (step, A, val)
-        return loss, grads
+            self._pending = (step, A, losses[:, 0, 1])
+        grads = [*_input_grad(self.data, raw), dW2b[:, :, :H].contiguous(), dW2b[:, :, H]]
+        return losses[:, 0, 0], grads
 
     def slope(self, step: Tensor) -> Tensor:
-        W2, b2 = self._output_weights(step)
-        Z = torch.addcmul(self.P, step.view(-1, 1, 1), self.Q).tanh_()
-        dY = _output(self.data, Z, W2, b2)[2]
         # d . g = <dY, dY/dt>, the outputs' derivative along d being
         # W2 (1 - Z^2) Q + D2 Z + db2: contracting the hidden layer first keeps the
-        # (B, H, N) backward product out, leaving one elementwise pass and two bmm.
-        _, _, D2, db2 = self.direction
-        dZdt = torch.ops.aten.tanh_backward(self.Q, Z)
-        dYdt = torch.baddbmm(db2.unsqueeze(2), W2, dZdt).baddbmm_(D2, Z)
-        return dYdt.mul_(dY).sum((1, 2))
+        # (B, H, N) backward product out. Outputs and their derivatives are one bmm,
+        # [Y; dY/dt] = [[W2, 0, b2], [D2, W2, db2]] [Z; (1 - Z^2) Q; 1].
+        W2, b2 = self._output_weights(step)
+        _, _, D2, dB2 = self.direction
+        P, Q, T = self.P, self.Q, self.data["T"]
+        B, H, _ = P.shape
+        n_out = W2.shape[1]
+        M = W2.new_empty(B, 2 * n_out, 2 * H + 1)
+        M[:, :n_out] = torch.cat([W2, torch.zeros_like(W2), b2.unsqueeze(2)], 2)
+        M[:, n_out:] = torch.cat([D2, W2, dB2.unsqueeze(2)], 2)
+        out = P.new_empty(B)
+        for s in self.chunks:
+            n = s.stop - s.start
+            S, Z = self.S[:n], self.S[:n, :H]
+            torch.addcmul(P[s], step[s].view(-1, 1, 1), Q[s], out=Z).tanh_()
+            torch.ops.aten.tanh_backward.grad_input(Q[s], Z, grad_input=S[:, H : 2 * H])
+            Y = torch.bmm(M[s], S)
+            dY = Y[:, :n_out].sub_(T[s]).mul_(self.w_grad[s])
+            torch.sum(Y[:, n_out:].mul_(dY), (1, 2), out=out[s])
+        return out
 
     def move(self, step: Tensor, accept: Tensor) -> None:
         pending_step, A, val = self._pending
@@ -320,7 +377,7 @@ class MLPLine:
 
     def select(self, index: Tensor, data: Data) -> None:
         """Keep only the networks ``index`` (1-D long); ``data`` is already selected."""
-        self.data = data
+        self._set_data(data)
         for name in ("P", "Q", "val"):
             setattr(self, name, getattr(self, name)[index])
         self.direction = [d[index] for d in self.direction]
