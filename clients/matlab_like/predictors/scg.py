@@ -42,7 +42,8 @@ class Line(Protocol):
         """New search directions d (same shapes as the parameters)."""
 
     def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
-        """Losses (B,) and gradients at ``w + step d`` (at ``w`` for None)."""
+        """Losses (B,) and gradients at ``w + step d`` (at ``w`` for None); the gradients
+        are new tensors, which the optimiser may overwrite."""
 
     def slope(self, step: Tensor) -> Tensor:
         """``d . grad E(w + step d)``, shape (B,)."""
@@ -190,21 +191,26 @@ class BatchedSCG(Optimizer):
         line.move(alphak, accept)
         restart = (self.epoch % self.restart_every) == 0
         betak = (_dot(g_new, g_new) - _dot(g_new, g)) / muk
-        d_new = [
-            torch.where(_bcast(restart, gn), -gn, -gn + _bcast(betak, dd) * dd)
-            for gn, dd in zip(g_new, d, strict=True)
-        ]
+        # beta d - g rounds as -g + beta d; restarts are rare, so where() only then.
+        d_new = [(_bcast(betak, dd) * dd).sub_(gn) for gn, dd in zip(g_new, d, strict=True)]
+        if bool(restart.any()):
+            d_new = [
+                torch.where(_bcast(restart, gn), -gn, dn)
+                for gn, dn in zip(g_new, d_new, strict=True)
+            ]
         nrmsqr_new = torch.where(accept, _dot(d_new, d_new), nrmsqr)
         lambdak = torch.where(accept & (difk >= 0.75), 0.25 * lambdak, lambdak)
         lambdab = torch.where(accept, torch.zeros_like(lambdab), lambdak)
         grow = (difk < 0.25) & (nrmsqr_new != 0)
         lambdak = torch.where(grow, lambdak + deltak * (1 - difk) / nrmsqr_new, lambdak)
 
-        def keep(new: Tensor, old: Tensor) -> Tensor:
-            return torch.where(_bcast(accept, old), new, old)
-
-        self.grad = [keep(a, b) for a, b in zip(g_new, g, strict=True)]
-        self.direction = [keep(a, b) for a, b in zip(d_new, d, strict=True)]
+        # Problems that did not move keep their gradient and direction; they are usually
+        # few, so their rows are copied back rather than every row selected by where().
+        rejected = torch.nonzero(~accept).squeeze(1)
+        if len(rejected):
+            for new, old in zip([*g_new, *d_new], [*g, *d], strict=True):
+                new[rejected] = old[rejected]
+        self.grad, self.direction = g_new, d_new
         if bool(accept.any()):
             line.set_direction(self.direction)
         self.nrmsqr = nrmsqr_new
