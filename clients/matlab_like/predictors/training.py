@@ -5,8 +5,9 @@ which rows train and which validate), so the networks share one input matrix ``X
 and differ by per-network row masks, per-network targets and a per-network affine input
 map (each fold's ``mapminmax``, expressed relative to the shared scaling). The map is folded
 into the input weights, so the hidden pre-activations of all B networks are one large GEMM
-``(B H, n_in) @ (n_in, N)`` and their input-weight gradients another, ``(B H, N) @ (N,
-n_in)``; large GEMMs run near peak where B small batched products do not. Activations are
+``(B H, n_in + 1) @ (n_in + 1, N)`` and their input-weight gradients another, ``(n_in + 1,
+N) @ (N, B H)``, a row of ones in the inputs carrying the hidden bias and its gradient;
+large GEMMs run near peak where B small batched products do not. Activations are
 laid out ``(B, H, N)`` with the rows innermost, so the elementwise work streams through
 memory and the small output layer (O = 1 to 6) is a ``bmm`` over the B networks.
 
@@ -107,9 +108,9 @@ def batch_data(
     Returns
     -------
     dict of Tensor
-        ``X (N, n_in + 1)``: X scaled by ``mapminmax`` over all N rows, then a column of
-        ones, so that the input-weight-gradient GEMM also sums the bias gradient; ``XT
-        (n_in + 1, N)`` its transpose, so that the hidden GEMM also adds the bias.
+        ``XT (n_in + 1, N)``: X scaled by ``mapminmax`` over all N rows, transposed, with
+        a row of ones, so that the hidden GEMM also adds the bias and the
+        input-weight-gradient GEMM also sums the bias gradient.
         ``gain, offset (B, n_in)``: network b's inputs are ``gain[b] * X + offset[b]``.
         ``T (B, O, N)``: targets. ``w_train, w_val (B, O, N)``: loss weights, 1 / (rows x
         outputs) on a network's real outputs and split rows, else 0. ``mask (B, O)``: 1 on
@@ -127,10 +128,8 @@ def batch_data(
         per_row = rows / (rows.sum(1, keepdims=True) * mask.sum(1, keepdims=True))
         return mask[:, :, None] * per_row[:, None, :]
 
-    Xs = np.column_stack([common.transform(X), np.ones(len(X))])
     arrays = {
-        "X": Xs,
-        "XT": np.ascontiguousarray(Xs.T),
+        "XT": np.vstack([common.transform(X).T, np.ones(len(X))]),
         "gain": gain,
         "offset": offset,
         "T": np.ascontiguousarray(np.asarray(targets).transpose(0, 2, 1)),
@@ -152,7 +151,7 @@ def select_data(data: Data, index: Tensor) -> Data:
     return {k: v if k in SHARED else v[index] for k, v in data.items()}
 
 
-SHARED = ("X", "XT")
+SHARED = ("XT",)
 """Keys of :func:`batch_data` without a batch axis."""
 
 
@@ -167,12 +166,19 @@ def _hidden(data: Data, W1: Tensor, b1: Tensor) -> Tensor:
     return torch.mm(folded, data["XT"]).view(B, H, -1)
 
 
-def _input_grad(data: Data, raw: Tensor) -> tuple[Tensor, Tensor]:
-    """Gradients of W1 and b1 from ``raw = dA @ X`` (B, H, n_in + 1), ``dA`` the
-    pre-activation gradients (B, H, N); the ones column of X gives the bias gradient."""
-    n_in = raw.shape[2] - 1
-    db1 = raw[:, :, n_in].contiguous()
-    dW1 = raw[:, :, :n_in].mul(data["gain"].unsqueeze(1))
+def _input_grad(data: Data, rawT: Tensor) -> tuple[Tensor, Tensor]:
+    """Gradients of W1 (B, H, n_in) and b1 (B, H) from ``rawT = X^T dA^T``.
+
+    ``rawT`` is (n_in + 1, B H), ``dA (B, H, N)`` the pre-activation gradients; X's ones
+    column makes its last row the bias gradient. The GEMM is taken in this orientation
+    because MKL splits it better over two threads (17 % faster, equal on one).
+    """
+    n_in = rawT.shape[0] - 1
+    gain = data["gain"]
+    B = gain.shape[0]
+    db1 = rawT[n_in].view(B, -1)
+    dW1 = gain.new_empty(B, db1.shape[1], n_in)
+    torch.mul(rawT[:n_in].t().view(dW1.shape), gain.unsqueeze(1), out=dW1)
     return dW1.addcmul_(db1.unsqueeze(2), data["offset"].unsqueeze(1)), db1
 
 
@@ -227,8 +233,8 @@ class BatchedMLP:
             Z = _hidden(data, W1, b1).tanh_()
             loss, _, dY = _output(data, Z, W2, b2)
             dA = torch.ops.aten.tanh_backward(torch.bmm(W2.transpose(1, 2), dY), Z)
-            raw = torch.mm(dA.flatten(0, 1), data["X"]).view(*dA.shape[:2], -1)
-            grads = [*_input_grad(data, raw), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
+            rawT = torch.mm(data["XT"], dA.flatten(0, 1).t())
+            grads = [*_input_grad(data, rawT), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
         for p, g in zip(self.params, grads, strict=True):
             p.grad = g
         return loss
@@ -309,12 +315,12 @@ class MLPLine:
     def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
         W2, b2 = self._output_weights(step)
         W2b = torch.cat([W2, b2.unsqueeze(2)], 2)
-        P, X, T = self.P, self.data["X"], self.data["T"]
+        P, XT, T = self.P, self.data["XT"], self.data["T"]
         B, H, N = P.shape
         n_out = W2.shape[1]
         A = P if step is None else torch.empty_like(P)
         losses = P.new_empty(B, 1, 2)
-        raw = P.new_empty(B, H, X.shape[1])
+        rawT = P.new_empty(XT.shape[0], B * H)
         dW2b = torch.empty_like(W2b)
         for s in self.chunks:
             n = s.stop - s.start
@@ -327,11 +333,11 @@ class MLPLine:
             dY.mul_(self.w_grad[s])
             torch.bmm(W2[s].transpose(1, 2), dY, out=dZ)
             torch.ops.aten.tanh_backward.grad_input(dZ, Z, grad_input=dZ)
-            torch.mm(dZ.view(n * H, N), X, out=raw[s].view(n * H, -1))
+            torch.mm(XT, dZ.view(n * H, N).t(), out=rawT[:, s.start * H : s.stop * H])
             torch.bmm(dY, Z1.transpose(1, 2), out=dW2b[s])
         if step is not None:
             self._pending = (step, A, losses[:, 0, 1])
-        grads = [*_input_grad(self.data, raw), dW2b[:, :, :H].contiguous(), dW2b[:, :, H]]
+        grads = [*_input_grad(self.data, rawT), dW2b[:, :, :H].contiguous(), dW2b[:, :, H]]
         return losses[:, 0, 0], grads
 
     def slope(self, step: Tensor) -> Tensor:
@@ -468,7 +474,7 @@ def train(
     compact_below : float
         Running fraction below which the batch is compacted.
     """
-    model = BatchedMLP(weights, data["X"].dtype)
+    model = BatchedMLP(weights, data["XT"].dtype)
     B = model.batch_size
     opt = _make_optimizer(optimizer, model, data["n_params"], lr)
     compact_below = 0.0 if optimizer == "lbfgs" else compact_below
