@@ -60,14 +60,23 @@ def _timed(run: Callable[[], object]) -> tuple[object, float, float]:
 
 
 def speedup(
-    X: np.ndarray, Y: np.ndarray, networks: int, neurons: int, iters: int, dtype: torch.dtype
+    X: np.ndarray,
+    Y: np.ndarray,
+    networks: int,
+    neurons: int,
+    iters: int,
+    dtype: torch.dtype,
+    threads: int,
 ) -> dict[str, float]:
     """Batched training of ``networks`` nets against a Python loop over single nets.
 
     The loop trains one network at a time through the same :func:`train` (B = 1), so
     both use the same SCG and stopping code. Patience is set above ``iters`` so both do
-    exactly ``iters`` epochs per network. The batched run is timed three times, between
-    the two halves of the loop, and its median is taken, so both see the same load.
+    exactly ``iters`` epochs per network. Both may use the whole machine: the batched run
+    has ``threads`` torch threads, and the loop is timed with 1 and with ``threads``
+    threads, its faster setting taken (one network's small operations gain little from
+    a second thread). The batched run is timed between the halves of each loop and once
+    more, and its median is taken, so both see the same load.
     """
     data = subset_data(X, Y, networks, neurons, dtype, seed=11)
     init = nguyen_widrow(
@@ -85,13 +94,25 @@ def speedup(
             for b in nets
         ]
 
+    def batched() -> tuple[object, float, float]:
+        torch.set_num_threads(threads)
+        return _timed(lambda: train(init, data, **options))
+
     train(init, data, max_iter=2)
-    batched_runs, loop_runs = [], []
-    for half in (range(networks // 2), range(networks // 2, networks), None):
-        batched_runs.append(_timed(lambda: train(init, data, **options)))
-        if half is not None:
-            loop_runs.append(_timed(lambda half=half: alone(half)))
-    batched, t_batched, c_batched = sorted(batched_runs, key=lambda r: r[1])[1]
+    batched_runs, loops = [], {}
+    for loop_threads in sorted({1, threads}):
+        runs = []
+        for half in (range(networks // 2), range(networks // 2, networks)):
+            batched_runs.append(batched())
+            torch.set_num_threads(loop_threads)
+            runs.append(_timed(lambda half=half: alone(half)))
+        loops[loop_threads] = runs
+    batched_runs.append(batched())
+    batched_result, t_batched, c_batched = sorted(batched_runs, key=lambda r: r[1])[
+        len(batched_runs) // 2
+    ]
+    loop_threads = min(loops, key=lambda k: sum(r[1] for r in loops[k]))
+    loop_runs = loops[loop_threads]
     t_loop, c_loop = sum(r[1] for r in loop_runs), sum(r[2] for r in loop_runs)
     loop_val = np.array([s.best_val[0] for r in loop_runs for s in r[0]])
     return {
@@ -99,22 +120,28 @@ def speedup(
         "batched_cpu_s": c_batched,
         "loop_s": t_loop,
         "loop_cpu_s": c_loop,
+        "loop_threads": loop_threads,
+        "loop_s_by_threads": {k: sum(r[1] for r in v) for k, v in loops.items()},
         "speedup": t_loop / t_batched,
         "cpu_speedup": c_loop / c_batched,
         "batched_us": 1e6 * t_batched / (networks * iters),
         "loop_us": 1e6 * t_loop / (networks * iters),
-        "max_val_diff": float(np.max(np.abs(loop_val - batched.best_val) / loop_val)),
-        "val_mean": float(batched.best_val.mean()),
+        "max_val_diff": float(np.max(np.abs(loop_val - batched_result.best_val) / loop_val)),
+        "val_mean": float(batched_result.best_val.mean()),
     }
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small smoke run")
-    parser.add_argument(
-        "--threads", type=int, default=1, help="torch threads per process (sweep and subset)"
-    )
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per sweep process")
     parser.add_argument("--workers", type=int, default=2, help="sweep processes")
+    parser.add_argument(
+        "--subset-threads",
+        type=int,
+        default=os.cpu_count(),
+        help="torch threads of the batched subset runs (the loop also tries 1)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     load = os.getloadavg()
@@ -149,9 +176,11 @@ def main(argv: list[str] | None = None) -> int:
     layouts = len(result.neurons)
 
     sub_nets, sub_iters = (8, 50) if args.quick else (40, 200)
-    mid = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float32)
-    widest = speedup(X_cv, Y_cv, sub_nets, 20, sub_iters, torch.float32)
-    double = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float64)
+    threads = args.subset_threads
+    mid = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float32, threads)
+    widest = speedup(X_cv, Y_cv, sub_nets, 20, sub_iters, torch.float32, threads)
+    double = speedup(X_cv, Y_cv, sub_nets, 10, sub_iters, torch.float64, threads)
+    torch.set_num_threads(args.threads)
     load_end = os.getloadavg()
 
     x = flatten_inputs(X_test[:1])[0]
@@ -167,7 +196,10 @@ def main(argv: list[str] | None = None) -> int:
     def per_epoch(r: dict[str, float]) -> str:
         return f"{r['loop_us']:.0f} us loop, {r['batched_us']:.0f} us batched"
 
-    subset = f"{sub_nets} nets x {{}} neurons x {sub_iters} it, float32"
+    def loop_by_threads(r: dict[str, float]) -> str:
+        return ", ".join(f"{t} thr {s:.1f} s" for t, s in r["loop_s_by_threads"].items())
+
+    subset = f"{sub_nets} nets x {{}} neurons x {sub_iters} it, float32, {threads} thr"
     rows = [
         (
             f"full sweep: two nets, {layouts} layouts x {sweep['folds']} folds, "
@@ -187,9 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         ),
         (f"batched vs loop, {subset.format(10)}", versus(mid), ">= 10 x"),
         ("  per network-epoch", per_epoch(mid), ""),
+        ("  loop by torch threads (faster taken)", loop_by_threads(mid), ""),
         ("  same result (max rel. diff of best val MSE)", f"{mid['max_val_diff']:.1e}", ""),
         (f"batched vs loop, {subset.format(20)}", versus(widest), ">= 10 x"),
         ("  per network-epoch", per_epoch(widest), ""),
+        ("  loop by torch threads (faster taken)", loop_by_threads(widest), ""),
         ("float64 instead (10 neurons)", versus(double), ""),
         ("  same result (max rel. diff of best val MSE)", f"{double['max_val_diff']:.1e}", ""),
         (
