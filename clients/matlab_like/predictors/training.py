@@ -5,9 +5,9 @@ which rows train and which validate), so the networks share one input matrix ``X
 and differ by per-network row masks, per-network targets and a per-network affine input
 map (each fold's ``mapminmax``, expressed relative to the shared scaling). The map is folded
 into the input weights, so the hidden pre-activations of all B networks are one large GEMM
-``(B H, n_in + 1) @ (n_in + 1, N)`` and their input-weight gradients another, ``(n_in + 1,
-N) @ (N, B H)``, a row of ones in the inputs carrying the hidden bias and its gradient;
-large GEMMs run near peak where B small batched products do not. Activations are
+``(B H, n_in + 1) @ (n_in + 1, N)`` and their input-weight gradients another, ``(B H, N)
+@ (N, n_in + 1)``, a column of ones in the inputs carrying the hidden bias and its
+gradient; large GEMMs run near peak where B small batched products do not. Activations are
 laid out ``(B, H, N)`` with the rows innermost, so the elementwise work streams through
 memory and the small output layer (O = 1 to 6) is a ``bmm`` over the B networks.
 
@@ -108,9 +108,9 @@ def batch_data(
     Returns
     -------
     dict of Tensor
-        ``XT (n_in + 1, N)``: X scaled by ``mapminmax`` over all N rows, transposed, with
-        a row of ones, so that the hidden GEMM also adds the bias and the
-        input-weight-gradient GEMM also sums the bias gradient.
+        ``X (N, n_in + 1)``: X scaled by ``mapminmax`` over all N rows, with a column of
+        ones, so that the input-weight-gradient GEMM also sums the bias gradient; ``XT``
+        its transpose, so that the hidden GEMM also adds the bias.
         ``gain, offset (B, n_in)``: network b's inputs are ``gain[b] * X + offset[b]``.
         ``T (B, O, N)``: targets. ``w_train, w_val (B, O, N)``: loss weights, 1 / (rows x
         outputs) on a network's real outputs and split rows, else 0. ``mask (B, O)``: 1 on
@@ -128,8 +128,10 @@ def batch_data(
         per_row = rows / (rows.sum(1, keepdims=True) * mask.sum(1, keepdims=True))
         return mask[:, :, None] * per_row[:, None, :]
 
+    Xs = np.column_stack([common.transform(X), np.ones(len(X))])
     arrays = {
-        "XT": np.vstack([common.transform(X).T, np.ones(len(X))]),
+        "X": Xs,
+        "XT": np.ascontiguousarray(Xs.T),
         "gain": gain,
         "offset": offset,
         "T": np.ascontiguousarray(np.asarray(targets).transpose(0, 2, 1)),
@@ -151,7 +153,7 @@ def select_data(data: Data, index: Tensor) -> Data:
     return {k: v if k in SHARED else v[index] for k, v in data.items()}
 
 
-SHARED = ("XT",)
+SHARED = ("X", "XT")
 """Keys of :func:`batch_data` without a batch axis."""
 
 
@@ -166,19 +168,14 @@ def _hidden(data: Data, W1: Tensor, b1: Tensor) -> Tensor:
     return torch.mm(folded, data["XT"]).view(B, H, -1)
 
 
-def _input_grad(data: Data, rawT: Tensor) -> tuple[Tensor, Tensor]:
-    """Gradients of W1 (B, H, n_in) and b1 (B, H) from ``rawT = X^T dA^T``.
+def _input_grad(data: Data, raw: Tensor) -> tuple[Tensor, Tensor]:
+    """Gradients of W1 (B, H, n_in) and b1 (B, H) from ``raw = dA @ X`` (B, H, n_in + 1).
 
-    ``rawT`` is (n_in + 1, B H), ``dA (B, H, N)`` the pre-activation gradients; X's ones
-    column makes its last row the bias gradient. The GEMM is taken in this orientation
-    because MKL splits it better over two threads (17 % faster, equal on one).
+    ``dA (B, H, N)`` are the pre-activation gradients; X's ones column makes the last
+    column of ``raw`` the bias gradient.
     """
-    n_in = rawT.shape[0] - 1
-    gain = data["gain"]
-    B = gain.shape[0]
-    db1 = rawT[n_in].view(B, -1)
-    dW1 = gain.new_empty(B, db1.shape[1], n_in)
-    torch.mul(rawT[:n_in].t().view(dW1.shape), gain.unsqueeze(1), out=dW1)
+    db1 = raw[:, :, -1].contiguous()
+    dW1 = raw[:, :, :-1].mul(data["gain"].unsqueeze(1))
     return dW1.addcmul_(db1.unsqueeze(2), data["offset"].unsqueeze(1)), db1
 
 
@@ -233,11 +230,16 @@ class BatchedMLP:
             Z = _hidden(data, W1, b1).tanh_()
             loss, _, dY = _output(data, Z, W2, b2)
             dA = torch.ops.aten.tanh_backward(torch.bmm(W2.transpose(1, 2), dY), Z)
-            rawT = torch.mm(data["XT"], dA.flatten(0, 1).t())
-            grads = [*_input_grad(data, rawT), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
+            raw = torch.mm(dA.flatten(0, 1), data["X"]).view(*dA.shape[:2], -1)
+            grads = [*_input_grad(data, raw), torch.bmm(dY, Z.transpose(1, 2)), dY.sum(2)]
         for p, g in zip(self.params, grads, strict=True):
             p.grad = g
         return loss
+
+
+def _cut(x: Tensor, rows: slice | None) -> Tensor:
+    """Rows ``rows`` of x, or x itself for None (a chunk that is the whole batch)."""
+    return x if rows is None else x[rows]
 
 
 class MLPLine:
@@ -281,18 +283,50 @@ class MLPLine:
         B, n_out, N = T.shape
         H = self.model.params[0].shape[1]
         size = min(B, max(1, self.chunk_bytes // (H * N * T.element_size())))
-        self.chunks = [slice(i, min(i + size, B)) for i in range(0, B, size)]
         # Doubling is exact, so dE/dY = err * (2 w_train) has the bits of 2 (err w_train).
-        self.w_grad = 2.0 * data["w_train"]
+        w_grad = 2.0 * data["w_train"]
         # Per network, its (O N) squared errors times these two columns are its training and
         # validation MSE: one bmm in place of two weighted sums. The columns are stored as
         # rows, the layout in which MKL's batched product is fast (10x at 40 x 3 x 1000).
         w_loss = torch.stack([data["w_train"], data["w_val"]], 1)
-        self.w_loss = w_loss.view(B, 2, n_out * N).transpose(1, 2)
-        # [Z; 1] for the evaluation, [Z; (1 - Z^2) Q; 1] for the slope.
-        self.Z1 = T.new_ones(size, H + 1, N)
-        self.dZ = T.new_empty(size, H, N)
-        self.S = T.new_ones(size, 2 * H + 1, N)
+        w_loss = w_loss.view(B, 2, n_out * N).transpose(1, 2)
+        # Scratch [Z; 1] for the evaluation, [Z; (1 - Z^2) Q; 1] for the slope, and the
+        # output layer's errors, squares and (slope) outputs with their derivatives.
+        Z1, S = T.new_ones(size, H + 1, N), T.new_ones(size, 2 * H + 1, N)
+        dZ, E, sq = (
+            T.new_empty(size, H, N),
+            T.new_empty(size, n_out, N),
+            T.new_empty(size, n_out, N),
+        )
+        Y = T.new_empty(size, 2 * n_out, N)
+        self.zeros = T.new_zeros(B, n_out, H)
+        # Per chunk its rows (None: the whole batch, sliced by nothing) and the views of
+        # constant and scratch tensors, made once: per-call slicing and allocation cost a
+        # lone network as much as some of its arithmetic.
+        self.chunks = []
+        for i in range(0, B, size):
+            rows = slice(i, min(i + size, B))
+            n = rows.stop - rows.start
+            views = {
+                "T": T[rows],
+                "w_grad": w_grad[rows],
+                "w_loss": w_loss[rows],
+                "Z1": Z1[:n],
+                "Z1T": Z1[:n].transpose(1, 2),
+                "Z": Z1[:n, :H],
+                "dZ": dZ[:n],
+                "dZ2": dZ[:n].view(n * H, N),
+                "E": E[:n],
+                "sq": sq[:n],
+                "sq_rows": sq[:n].view(n, 1, n_out * N),
+                "S": S[:n],
+                "S_Z": S[:n, :H],
+                "S_dZ": S[:n, H : 2 * H],
+                "Y": Y[:n],
+                "Y_out": Y[:n, :n_out],
+                "Y_dt": Y[:n, n_out:],
+            }
+            self.chunks.append((None if n == B else rows, views))
 
     def _exact(self) -> None:
         W1, b1 = (p.detach() for p in self.model.params[:2])
@@ -315,30 +349,37 @@ class MLPLine:
     def evaluate(self, step: Tensor | None) -> tuple[Tensor, list[Tensor]]:
         W2, b2 = self._output_weights(step)
         W2b = torch.cat([W2, b2.unsqueeze(2)], 2)
-        P, XT, T = self.P, self.data["XT"], self.data["T"]
-        B, H, N = P.shape
-        n_out = W2.shape[1]
+        W2T = W2.transpose(1, 2)
+        P, X = self.P, self.data["X"]
+        B, H, _ = P.shape
         A = P if step is None else torch.empty_like(P)
         losses = P.new_empty(B, 1, 2)
-        rawT = P.new_empty(XT.shape[0], B * H)
+        raw = P.new_empty(B * H, X.shape[1])
         dW2b = torch.empty_like(W2b)
-        for s in self.chunks:
-            n = s.stop - s.start
-            Z1, Z, dZ = self.Z1[:n], self.Z1[:n, :H], self.dZ[:n]
+        for rows, v in self.chunks:
             if step is not None:
-                torch.addcmul(P[s], step[s].view(-1, 1, 1), self.Q[s], out=A[s])
-            torch.tanh(A[s], out=Z)
-            dY = torch.bmm(W2b[s], Z1).sub_(T[s])
-            torch.bmm(dY.square().view(n, 1, n_out * N), self.w_loss[s], out=losses[s])
-            dY.mul_(self.w_grad[s])
-            torch.bmm(W2[s].transpose(1, 2), dY, out=dZ)
+                torch.addcmul(
+                    _cut(P, rows),
+                    _cut(step, rows).view(-1, 1, 1),
+                    _cut(self.Q, rows),
+                    out=_cut(A, rows),
+                )
+            Z, E, dZ = v["Z"], v["E"], v["dZ"]
+            torch.tanh(_cut(A, rows), out=Z)
+            torch.bmm(_cut(W2b, rows), v["Z1"], out=E).sub_(v["T"])
+            torch.square(E, out=v["sq"])
+            torch.bmm(v["sq_rows"], v["w_loss"], out=_cut(losses, rows))
+            E.mul_(v["w_grad"])
+            torch.bmm(_cut(W2T, rows), E, out=dZ)
             torch.ops.aten.tanh_backward.grad_input(dZ, Z, grad_input=dZ)
-            torch.mm(XT, dZ.view(n * H, N).t(), out=rawT[:, s.start * H : s.stop * H])
-            torch.bmm(dY, Z1.transpose(1, 2), out=dW2b[s])
+            hidden_rows = None if rows is None else slice(rows.start * H, rows.stop * H)
+            torch.mm(v["dZ2"], X, out=_cut(raw, hidden_rows))
+            torch.bmm(E, v["Z1T"], out=_cut(dW2b, rows))
+        loss, val = losses.view(B, 2).unbind(1)
         if step is not None:
-            self._pending = (step, A, losses[:, 0, 1])
-        grads = [*_input_grad(self.data, rawT), dW2b[:, :, :H].contiguous(), dW2b[:, :, H]]
-        return losses[:, 0, 0], grads
+            self._pending = (step, A, val)
+        grads = [*_input_grad(self.data, raw.view(B, H, -1)), dW2b[:, :, :H].contiguous()]
+        return loss, [*grads, dW2b[:, :, H]]
 
     def slope(self, step: Tensor) -> Tensor:
         # d . g = <dY, dY/dt>, the outputs' derivative along d being
@@ -347,21 +388,21 @@ class MLPLine:
         # [Y; dY/dt] = [[W2, 0, b2], [D2, W2, db2]] [Z; (1 - Z^2) Q; 1].
         W2, b2 = self._output_weights(step)
         _, _, D2, dB2 = self.direction
-        P, Q, T = self.P, self.Q, self.data["T"]
-        B, H, _ = P.shape
-        n_out = W2.shape[1]
-        M = W2.new_empty(B, 2 * n_out, 2 * H + 1)
-        M[:, :n_out] = torch.cat([W2, torch.zeros_like(W2), b2.unsqueeze(2)], 2)
-        M[:, n_out:] = torch.cat([D2, W2, dB2.unsqueeze(2)], 2)
-        out = P.new_empty(B)
-        for s in self.chunks:
-            n = s.stop - s.start
-            S, Z = self.S[:n], self.S[:n, :H]
-            torch.addcmul(P[s], step[s].view(-1, 1, 1), Q[s], out=Z).tanh_()
-            torch.ops.aten.tanh_backward.grad_input(Q[s], Z, grad_input=S[:, H : 2 * H])
-            Y = torch.bmm(M[s], S)
-            dY = Y[:, :n_out].sub_(T[s]).mul_(self.w_grad[s])
-            torch.sum(Y[:, n_out:].mul_(dY), (1, 2), out=out[s])
+        M = torch.cat(
+            [
+                torch.cat([W2, self.zeros, b2.unsqueeze(2)], 2),
+                torch.cat([D2, W2, dB2.unsqueeze(2)], 2),
+            ],
+            1,
+        )
+        out = self.P.new_empty(len(W2))
+        for rows, v in self.chunks:
+            Q, Z = _cut(self.Q, rows), v["S_Z"]
+            torch.addcmul(_cut(self.P, rows), _cut(step, rows).view(-1, 1, 1), Q, out=Z).tanh_()
+            torch.ops.aten.tanh_backward.grad_input(Q, Z, grad_input=v["S_dZ"])
+            torch.bmm(_cut(M, rows), v["S"], out=v["Y"])
+            dY = v["Y_out"].sub_(v["T"]).mul_(v["w_grad"])
+            torch.sum(v["Y_dt"].mul_(dY), (1, 2), out=_cut(out, rows))
         return out
 
     def move(self, step: Tensor, accept: Tensor) -> None:
@@ -474,7 +515,7 @@ def train(
     compact_below : float
         Running fraction below which the batch is compacted.
     """
-    model = BatchedMLP(weights, data["XT"].dtype)
+    model = BatchedMLP(weights, data["X"].dtype)
     B = model.batch_size
     opt = _make_optimizer(optimizer, model, data["n_params"], lr)
     compact_below = 0.0 if optimizer == "lbfgs" else compact_below
