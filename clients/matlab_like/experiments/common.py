@@ -4,8 +4,9 @@ Every study of chapters 3 and 4 builds on the same pieces: the 3R throw distribu
 cross-validation set, a test set and a set of catching trials drawn with fixed seeds, the
 trained anticipation network, and CSV + Markdown + PNG writers. Datasets and models are
 cached under ``--cache`` (default ``results/cache``) in folders named by a hash of every
-parameter they depend on, so a rerun with the same parameters reuses them and a changed
-parameter never picks up a stale file.
+parameter they depend on (for models, also of the trainer's source code), so a rerun with
+the same parameters reuses them and a changed parameter or trainer never picks up a stale
+file.
 """
 
 from __future__ import annotations
@@ -208,6 +209,21 @@ def _key(params: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+TRAINER_MODULES = ("fnn", "mccv", "scg", "training")
+"""Modules of :mod:`catchsim_client.predictors` whose source is part of a model's cache key:
+a change to them can change the trained networks, if only by rounding."""
+
+
+def _trainer_fingerprint() -> str:
+    from catchsim_client import predictors
+
+    folder = Path(predictors.__file__).parent
+    digest = hashlib.sha256()
+    for name in TRAINER_MODULES:
+        digest.update((folder / f"{name}.py").read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def cached_dataset(
     cache: Path,
     n: int,
@@ -267,7 +283,8 @@ def cached_training(
 ) -> Training:
     """:func:`~catchsim_client.predictors.mccv.run_mccv`, stored under ``cache/models/<hash>``.
 
-    The key holds the hashes of both data sets, the archetype, L and the sweep options.
+    The key holds the hashes of both data sets, of the trainer's source, the archetype, L
+    and the sweep options.
     """
     from catchsim_client.predictors.mccv import data_hash
 
@@ -276,6 +293,7 @@ def cached_training(
     params = {
         "cv": data_hash(X_cv, Y_cv),
         "test": data_hash(X_t, Y_t),
+        "trainer": _trainer_fingerprint(),
         "archetype": archetype,
         "sweep": {k: list(v) if isinstance(v, tuple | range) else v for k, v in sweep.items()},
     }
