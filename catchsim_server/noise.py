@@ -145,6 +145,7 @@ def depth_noise_world(
     sigma0: float = KINECT_SIGMA0,
     k: float = KINECT_K,
     lateral_k: float = KINECT_LATERAL_K,
+    rotation: ArrayLike | None = None,
 ) -> FloatArray:
     """:func:`depth_noise` for world-frame points seen by a camera at ``camera_position``.
 
@@ -152,12 +153,17 @@ def depth_noise_world(
     ----------
     points : array_like, shape (..., 3), m, world frame
     camera_position, camera_target : array_like, shape (3,), m, world frame
+    rotation : array_like, shape (3, 3), optional
+        ``camera_rotation(camera_position, camera_target)``, for callers that corrupt one
+        point at a time from a fixed camera (computing it is most of the cost of a point).
 
     Returns
     -------
     noisy : ndarray, shape (..., 3), m, world frame
     """
-    rotation = camera_rotation(camera_position, camera_target)
+    if rotation is None:
+        rotation = camera_rotation(camera_position, camera_target)
+    rotation = np.asarray(rotation, dtype=float)
     origin = np.asarray(camera_position, dtype=float)
     cam = (np.asarray(points, dtype=float) - origin) @ rotation
     return depth_noise(cam, rng, sigma0, k, lateral_k) @ rotation.T + origin

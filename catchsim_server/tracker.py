@@ -73,7 +73,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from catchsim_server.noise import depth_noise_world, snr_sigma
+from catchsim_server.noise import camera_rotation, depth_noise_world, snr_sigma
 from catchsim_server.scene import Scene
 from catchsim_server.tracker_camera import PinholeCamera
 from catchsim_server.tracker_render import CameraWorld, Detection, detect, occluded, render_scene
@@ -151,6 +151,11 @@ class Tracker:
         self.seed = seed
         self.config = scene.camera
         self.camera = PinholeCamera(self.config)
+        self._noise_rotation = (
+            camera_rotation(self.camera.position, self.config.target)
+            if self.config.enabled and self.config.noise.model == "depth"
+            else None
+        )
         self.rng = np.random.default_rng(np.random.SeedSequence((seed, 1)))
         self.bodies = {"hand": world.hand.body, "ball": world.ball.body}
         self.renderer = (
@@ -285,6 +290,7 @@ class Tracker:
                 noise.sigma0,
                 noise.k,
                 noise.lateral_k,
+                rotation=self._noise_rotation,
             )
         if noise.model == "snr":
             track.power_sum += true**2

@@ -127,3 +127,17 @@ def test_causal_slope_is_the_derivative_at_the_window_centre():
     np.testing.assert_allclose(samples.velocity[full], vel_centre, atol=1e-9)
     line = np.outer(np.arange(10) * dt, [1.0, -2.0]) + 3.0
     np.testing.assert_allclose(causal_slope(line, dt, 4)[1:], [[1.0, -2.0]] * 9, atol=1e-9)
+
+
+def test_depth_noise_world_with_a_precomputed_rotation_is_the_same() -> None:
+    position, target = np.array([2.0, -4.0, 1.5]), np.array([2.0, 0.0, 1.3])
+    points = np.random.default_rng(0).uniform(-1.0, 4.0, (7, 3))
+    plain = depth_noise_world(points, position, target, np.random.default_rng(5))
+    cached = depth_noise_world(
+        points,
+        position,
+        target,
+        np.random.default_rng(5),
+        rotation=camera_rotation(position, target),
+    )
+    np.testing.assert_array_equal(plain, cached)
