@@ -116,6 +116,10 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
+GIL_SWITCH_INTERVAL = 2e-5
+"""s a thread may hold the GIL while another waits, in a server that busy-polls."""
+
+
 def _fail(message: str) -> int:
     print(f"catchsim-server: {message}", file=sys.stderr, flush=True)
     return 2
@@ -157,6 +161,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         return _fail(f"bad scene: {exc}")
     service.synchronous = not args.free_running
+    if args.busy_poll > 0:
+        # The busy-polling thread holds the GIL; at the default 5 ms switch interval an HTTP
+        # call arriving meanwhile waited 3.9 ms (median) for it, at 20 us 1.9 ms.
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     service.start_thread()
 
     session = transport = None
