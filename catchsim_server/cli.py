@@ -15,7 +15,7 @@ import os
 import socket
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from catchsim_server.scene import SceneError, load_scene
 
@@ -72,13 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of throws and noise")
     p.add_argument(
         "--lease-timeout",
-        type=float,
+        type=_seconds(zero_ok=False),
         default=10.0,
         help="seconds the control lease outlives its holder's last command",
     )
     p.add_argument(
         "--busy-poll",
-        type=_non_negative,
+        type=_seconds(zero_ok=True),
         default=2e-3,
         metavar="SECONDS",
         help="after each zenoh call, poll for the next one this long without sleeping: a "
@@ -100,11 +100,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, not {text}")
-    return value
+def _seconds(zero_ok: bool) -> Callable[[str], float]:
+    """An argparse type for a duration in s: finite, and > 0 (or >= 0 if ``zero_ok``)."""
+    bound = ">= 0" if zero_ok else "> 0"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number of seconds, not '{text}'") from None
+        if not math.isfinite(value) or value < 0 or (value == 0 and not zero_ok):
+            raise argparse.ArgumentTypeError(f"must be a finite number {bound}, not {text}")
+        return value
+
+    return parse
 
 
 def _bind(host: str, port: int) -> socket.socket:

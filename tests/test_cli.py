@@ -100,7 +100,18 @@ def test_help_lists_the_contract_flags() -> None:
         assert flag in done.stdout
 
 
-@pytest.mark.parametrize("value", ["-1", "nan", "soon"])
-def test_bad_busy_poll_fails_clearly(value: str) -> None:
-    done = run_cli("--busy-poll", value, "--no-zenoh")
-    assert done.returncode != 0 and "--busy-poll" in done.stderr
+@pytest.mark.parametrize(
+    ("flag", "value"),
+    [
+        ("--busy-poll", "-1"),
+        ("--busy-poll", "nan"),
+        ("--busy-poll", "soon"),
+        ("--lease-timeout", "0"),
+        ("--lease-timeout", "-5"),
+        ("--lease-timeout", "inf"),
+        ("--lease-timeout", "nan"),
+    ],
+)
+def test_bad_durations_fail_clearly(flag: str, value: str) -> None:
+    done = run_cli(flag, value, "--no-zenoh")
+    assert done.returncode != 0 and f"argument {flag}: must be a" in done.stderr
