@@ -10,11 +10,11 @@ come from the environment variable ``CATCHSIM_TOKEN``.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import math
 import os
 import socket
 import sys
-import threading
 from collections.abc import Callable, Sequence
 
 from catchsim_server.scene import SceneError, load_scene
@@ -81,9 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=_seconds(zero_ok=True),
         default=2e-3,
         metavar="SECONDS",
-        help="after each zenoh call, poll for the next one this long without sleeping: a "
-        "client stepping faster than this gets about half the round trip, for one core "
-        "kept busy meanwhile (0: never spin; default: 0.002)",
+        help="after each call, poll for the next one this long without sleeping: a client "
+        "stepping faster than this gets a round trip about a third shorter over HTTP and "
+        "half over zenoh, for one core kept busy meanwhile (0: never spin; default: 0.002)",
     )
     p.add_argument(
         "--camera",
@@ -125,10 +125,6 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-GIL_SWITCH_INTERVAL = 2e-5
-"""s a thread may hold the GIL while another waits, in a server that busy-polls."""
-
-
 def _fail(message: str) -> int:
     print(f"catchsim-server: {message}", file=sys.stderr, flush=True)
     return 2
@@ -160,28 +156,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     from catchsim_server.service import Service
 
     try:
-        service = Service(
-            scene,
-            seed=args.seed,
-            token=args.token,
-            lease_timeout=args.lease_timeout,
-            busy_poll=args.busy_poll,
-        )
+        service = Service(scene, seed=args.seed, token=args.token, lease_timeout=args.lease_timeout)
     except ValueError as exc:
         return _fail(f"bad scene: {exc}")
     service.synchronous = not args.free_running
-    if args.busy_poll > 0:
-        # The busy-polling thread holds the GIL; at the default 5 ms switch interval an HTTP
-        # call arriving meanwhile waited 3.9 ms (median) for it, at 20 us 1.9 ms.
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL)
-    service.start_thread()
 
-    session = transport = None
+    session = None
     zenoh_desc = "off"
     if not args.no_zenoh:
         import zenoh
 
-        from catchsim_server.transports.zenoh import ZenohTransport
         from catchsim_server.transports.zenoh_config import DEFAULT_LISTEN, zenoh_config
 
         listen = args.listen or [DEFAULT_LISTEN]
@@ -192,45 +176,77 @@ def main(argv: Sequence[str] | None = None) -> int:
         except zenoh.ZError as exc:
             service.close()
             return _fail(f"cannot open zenoh on {', '.join(listen)}: {exc}")
-        transport = ZenohTransport(service, session)
         zenoh_desc = ",".join(listen)
 
     ready = f"catchsim-server ready scene={scene.id} zenoh={zenoh_desc}"
+    if sock is None:
+        ready += " http=off"
+    else:
+        ready += f" http=http://{args.http[0]}:{args.http[1]}"
     try:
-        if sock is None:
-            print(ready + " http=off", flush=True)
-            threading.Event().wait()
-        else:
-            _serve_http(service, sock, ready + f" http=http://{args.http[0]}:{args.http[1]}")
+        with asyncio.Runner(loop_factory=_loop_factory()) as runner:
+            runner.run(_serve(service, session, sock, args.busy_poll, ready))
     except KeyboardInterrupt:
         pass
     finally:
-        if transport is not None:
-            transport.close()
         if session is not None:
             session.close()
         service.close()
     return 0
 
 
-def _serve_http(service, sock: socket.socket, ready: str) -> None:
+def _loop_factory() -> Callable[[], asyncio.AbstractEventLoop] | None:
+    try:
+        import uvloop
+    except ImportError:  # uvloop is optional (not on Windows): asyncio's own loop
+        return None
+    return uvloop.new_event_loop
+
+
+async def _serve(service, session, sock: socket.socket | None, busy_poll: float, ready: str):
+    """Serve ``service`` on this event loop until interrupted: zenoh on ``session``, HTTP on
+    ``sock`` (either may be None)."""
+    from catchsim_server.service_loop import ServiceLoop
+
+    runner = ServiceLoop(service, asyncio.get_running_loop(), busy_poll)
+    transport = None
+    if session is not None:
+        from catchsim_server.transports.zenoh import ZenohTransport
+
+        transport = ZenohTransport(runner, session)
+    try:
+        if sock is None:
+            print(ready, flush=True)
+            await asyncio.Event().wait()
+        else:
+            await _serve_http(runner, sock, ready)
+    finally:
+        if transport is not None:
+            transport.close()
+        runner.close()
+
+
+async def _serve_http(runner, sock: socket.socket, ready: str) -> None:
     import uvicorn
 
     from catchsim_server.transports.http import create_app
 
     config = uvicorn.Config(
-        create_app(service), log_level="warning", access_log=False, lifespan="on"
+        create_app(runner), log_level="warning", access_log=False, lifespan="on"
     )
     server = uvicorn.Server(config)
 
-    def announce() -> None:
+    async def announce() -> None:
         while not server.started and not server.should_exit:
-            threading.Event().wait(0.01)
+            await asyncio.sleep(0.01)
         if server.started:
             print(ready, flush=True)
 
-    threading.Thread(target=announce, daemon=True).start()
-    server.run(sockets=[sock])
+    announcing = asyncio.create_task(announce())
+    try:
+        await server.serve(sockets=[sock])
+    finally:
+        announcing.cancel()
 
 
 if __name__ == "__main__":

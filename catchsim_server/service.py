@@ -1,27 +1,21 @@
-"""The scene service: owns the world, the catching task and the tracker, on one thread.
+"""The scene service: owns the world, the catching task and the tracker.
 
-Every simulation change happens on the service thread (PyBullet is not thread-safe).
-Transports hand it prepared calls (:func:`catchsim_server.registry.prepare`) in one of two
-ways: pushed with :meth:`Service.submit` (HTTP), or pulled by the thread itself from a
-:class:`CallSource` (:meth:`Service.add_source`, zenoh). Pulling lets a zenoh query reach
-the thread without a Python callback in another thread, and lets the thread stay awake
-while a client steps it: a zenoh step round trip costs about half as much.
+A :class:`Service` is plain state and methods, with no thread or transport of its own:
+:class:`~catchsim_server.service_loop.ServiceLoop` serves its calls and steps it in
+free-running mode, all on one thread (PyBullet is not thread-safe).
 
 Lifecycle: ``stopped`` (initial; ``stop`` also restores the scene) -> ``start`` ->
 ``running`` <-> ``paused``. Synchronous mode (the default): the world advances only on
-``step``. Free-running mode: the thread advances one control step per ``control_dt`` of wall
-time while running, and serves calls in between.
+``step``. Free-running mode: one control step per ``control_dt`` of wall time while
+running, with calls served in between.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import queue
-import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -38,13 +32,6 @@ from catchsim_server.world import World
 RunState = Literal["stopped", "running", "paused"]
 log = logging.getLogger(__name__)
 
-IDLE_POLL = 5e-4
-"""s between looks at the call sources while the thread waits on its queue instead."""
-PUSH_WINDOW = 1.0
-"""s after a submitted (HTTP) call during which the thread waits on its queue, where the
-next submitted call wakes it for free, rather than in a call source, where it would need
-a wake-up message (about 150 us)."""
-
 
 class StateSink(Protocol):
     """Something that receives the per-step state (a zenoh publisher, a WebSocket hub)."""
@@ -52,26 +39,6 @@ class StateSink(Protocol):
     def wants(self) -> bool: ...
 
     def send(self, state: dict[str, Any]) -> None: ...
-
-
-class CallSource(Protocol):
-    """A transport's queue of calls that the service thread pulls and serves itself (zenoh).
-
-    Every method runs on the service thread except :meth:`wake`.
-    """
-
-    def poll(self) -> bool:
-        """Serve the oldest waiting call, if any; return whether there was one."""
-        ...
-
-    def wait(self) -> bool:
-        """Block until a call or a :meth:`wake` arrives; serve the call; return whether one
-        was served."""
-        ...
-
-    def wake(self) -> None:
-        """Make a :meth:`wait` in progress return soon (any thread)."""
-        ...
 
 
 @dataclass
@@ -114,7 +81,7 @@ class Observation:
 
 
 class Service:
-    """Owns world, task and tracker; serves prepared calls on its own thread.
+    """Owns world, task and tracker; runs prepared calls.
 
     Parameters
     ----------
@@ -126,9 +93,6 @@ class Service:
         Shared token every call must present.
     lease_timeout : float, s
         How long the control lease outlives a holder's last control command.
-    busy_poll : float, s
-        How long the thread keeps polling without sleeping after a polled call (0: never
-        spin). It costs one core while a client steps the server faster than this.
     """
 
     version = __version__
@@ -139,13 +103,11 @@ class Service:
         seed: int = 0,
         token: str | None = None,
         lease_timeout: float = 10.0,
-        busy_poll: float = 2e-3,
     ) -> None:
         load_builtin_commands()
         self.scene = scene
         self.token = token
         self.lease = Lease(lease_timeout)
-        self.busy_poll = busy_poll
         self.world = World(scene)
         self.signals: dict[str, float | int | str] = {}
         self.state: RunState = "stopped"
@@ -153,11 +115,6 @@ class Service:
         self.sinks: list[StateSink] = []
         self.sample_listeners: list[Callable[[dict[str, Any]], None]] = []
         self.caller = "anonymous"
-        self._queue: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
-        self._sources: tuple[CallSource, ...] = ()
-        self._blocked_in: CallSource | None = None
-        self._thread: threading.Thread | None = None
-        self._closed = False
         self.restore(seed)
 
     # lifecycle of the simulated scene -------------------------------------------------
@@ -248,7 +205,7 @@ class Service:
             raise
 
     def run(self, call: PreparedCall) -> dict[str, Any]:
-        """Run a prepared call here and now (service thread only); return the response dict.
+        """Run a prepared call here and now; return the response dict.
 
         Raises
         ------
@@ -270,123 +227,6 @@ class Service:
             err = CommandError("internal", f"{type(exc).__name__}: {exc}")
             return err, json.dumps(err.body()).encode()
 
-    def submit(self, fn: Callable[[], Any]) -> Future:
-        """Run ``fn`` on the service thread; its result or exception lands in the future."""
-        future: Future = Future()
-
-        def job() -> None:
-            if future.set_running_or_notify_cancel():
-                try:
-                    future.set_result(fn())
-                except BaseException as exc:
-                    future.set_exception(exc)
-
-        self._queue.put(job)
-        if self._blocked_in is not None:
-            self._blocked_in.wake()
-        return future
-
-    def add_source(self, source: CallSource) -> None:
-        """Have the service thread pull calls from ``source`` between its other jobs.
-
-        After a pulled call the thread keeps polling, without sleeping, for ``busy_poll``
-        seconds. Then, with a single source in synchronous mode and no submitted call in the
-        last :data:`PUSH_WINDOW` seconds, it blocks in ``source.wait()`` (:meth:`submit`
-        wakes it); otherwise it waits on its queue and looks at the sources every
-        :data:`IDLE_POLL` seconds. A source that raises is logged and no longer pulled from
-        (the source handles failures of single calls itself).
-        """
-        self._sources = (*self._sources, source)
-        self._queue.put(None)  # a thread blocked on the queue alone must start pulling
-
-    def remove_source(self, source: CallSource) -> None:
-        """Stop pulling from ``source``; return once the thread no longer waits in it."""
-        self._sources = tuple(s for s in self._sources if s is not source)
-        deadline = time.monotonic() + 1.0
-        while self._blocked_in is source and time.monotonic() < deadline:
-            source.wake()
-            time.sleep(1e-3)
-
-    # the thread ---------------------------------------------------------------------------
-    def start_thread(self) -> None:
-        """Start the service thread (idempotent)."""
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._loop, name="catchsim-service", daemon=True)
-            self._thread.start()
-
     def close(self) -> None:
-        """Stop the thread and disconnect physics."""
-        self._closed = True
-        self._queue.put(None)
-        for source in self._sources:
-            try:
-                source.wake()
-            except Exception:  # its transport is already gone: the thread is not inside
-                log.debug("could not wake a call source", exc_info=True)
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+        """Disconnect physics."""
         self.world.close()
-
-    def _pull(self, source: CallSource, pull: Callable[[], bool]) -> bool:
-        try:
-            return pull()
-        except Exception:  # a broken source must not stop the service, nor spin it
-            log.exception("call source failed; no longer pulling from it")
-            self._sources = tuple(s for s in self._sources if s is not source)
-            return False
-
-    def _run_job(self, job: Callable[[], None]) -> None:
-        try:
-            job()
-        except Exception:  # a failed reply (client gone) must not stop the service
-            log.exception("service job failed")
-
-    def _take(self, timeout: float | None) -> Callable[[], None] | None:
-        try:
-            if timeout == 0.0:
-                return self._queue.get_nowait()
-            return self._queue.get(timeout=timeout)
-        except queue.Empty:
-            return None
-
-    def _block(self, source: CallSource) -> tuple[bool, Callable[[], None] | None]:
-        """Wait in ``source`` unless a job is queued: (whether it served a call, the job)."""
-        self._blocked_in = source
-        try:
-            # submit() puts, then looks at _blocked_in: a job put before we set it is here
-            job = self._take(0.0)
-            return (False, job) if job is not None else (self._pull(source, source.wait), None)
-        finally:
-            self._blocked_in = None
-
-    def _loop(self) -> None:
-        control_dt = self.scene.physics.control_dt
-        deadline = time.monotonic()
-        busy_until = pushed_until = 0.0
-        while not self._closed:
-            now = time.monotonic()
-            free = self.state == "running" and not self.synchronous
-            if free and now >= deadline:
-                self.advance(1)
-                # after a stall, run on from now instead of racing to catch up
-                deadline = max(deadline + control_dt, now - control_dt)
-                continue
-            sources = self._sources
-            pulled = any([self._pull(source, source.poll) for source in sources])
-            if not pulled:
-                if now < busy_until:
-                    job = self._take(0.0)
-                elif len(sources) == 1 and not free and now >= pushed_until:
-                    pulled, job = self._block(sources[0])
-                else:
-                    timeout = IDLE_POLL if sources else None
-                    if free:
-                        timeout = min(timeout or control_dt, deadline - now)
-                    job = self._take(timeout)
-                if job is not None:
-                    self._run_job(job)
-                    pushed_until = time.monotonic() + PUSH_WINDOW
-            if pulled:
-                busy_until = time.monotonic() + self.busy_poll
-            if not free:
-                deadline = time.monotonic() + control_dt

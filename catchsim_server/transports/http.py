@@ -8,7 +8,8 @@
 
 Call metadata: ``Authorization: Bearer <token>`` (or ``?token=`` on the WebSocket) and
 ``X-Catchsim-Client: <client id>``. Requests are parsed and validated by the same
-:func:`~catchsim_server.registry.prepare` as on zenoh, then run on the service thread.
+:func:`~catchsim_server.registry.prepare` as on zenoh, then run in the handler: the app
+runs on the service loop's thread (:mod:`catchsim_server.service_loop`).
 """
 
 from __future__ import annotations
@@ -21,13 +22,14 @@ from typing import Any
 
 from fastapi import FastAPI, WebSocket, WebSocketDisconnect
 from fastapi.openapi.utils import get_openapi
-from fastapi.responses import JSONResponse, Response
-from starlette.requests import Request as HttpRequest
+from starlette.datastructures import Headers
+from starlette.requests import ClientDisconnect
+from starlette.types import Receive, Scope, Send
 
 from catchsim_server import __version__
 from catchsim_server.errors import HTTP_STATUS, CommandError
 from catchsim_server.registry import MAX_PAYLOAD_BYTES, REGISTRY, CallMeta, Command, prepare
-from catchsim_server.service import Service
+from catchsim_server.service_loop import ServiceLoop
 
 CLIENT_HEADER = "x-catchsim-client"
 STREAM_QUEUE = 64
@@ -40,66 +42,131 @@ def _token(authorization: str | None) -> str | None:
     return None
 
 
-def _meta(headers) -> CallMeta:
-    return CallMeta(
-        token=_token(headers.get("authorization")),
-        client=headers.get(CLIENT_HEADER) or "anonymous",
-    )
+def _error_body(exc: CommandError) -> bytes:
+    return json.dumps(exc.body()).encode()
 
 
-def _error(exc: CommandError) -> Response:
-    return JSONResponse(exc.body(), status_code=exc.http_status)
+class CommandRoutes:
+    """ASGI app serving ``/v1/<command>`` itself and everything else through ``fallback``.
+
+    The command routes are the hot path of a stepping client: taking them through
+    FastAPI's middleware, router and telemetry check cost 70 us per call in process
+    (``step`` 149 us against 77 us bare), more than the transport's own work, for a body
+    that :func:`~catchsim_server.registry.prepare` validates anyway.
+
+    Parameters
+    ----------
+    runner : ServiceLoop
+        The service loop running the calls; this app runs on its event loop.
+    fallback : ASGI app
+        Serves the other paths (``/health``, ``/docs``, the WebSocket stream).
+    """
+
+    def __init__(self, runner: ServiceLoop, fallback: FastAPI) -> None:
+        self.runner = runner
+        self.fallback = fallback
+        self.commands = {f"/v1/{name}": cmd for name, cmd in REGISTRY.items()}
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        cmd = self.commands.get(scope["path"]) if scope["type"] == "http" else None
+        if cmd is None and scope["type"] == "http" and scope["path"].startswith("/v1/"):
+            name = scope["path"][4:]
+            exc = CommandError("not_found", f"no command '{name}'")
+            await _respond(send, exc.http_status, _error_body(exc))
+        elif cmd is None:
+            await self.fallback(scope, receive, send)
+        else:
+            await self._serve(cmd, scope, receive, send)
+
+    async def _serve(self, cmd: Command, scope: Scope, receive: Receive, send: Send) -> None:
+        method = scope["method"]
+        allowed = ("POST", "GET") if cmd.get else ("POST",)
+        if method not in allowed:
+            exc = CommandError(
+                "invalid_argument", f"'{cmd.name}' takes {' or '.join(allowed)}, not {method}"
+            )
+            allow = [(b"allow", ", ".join(allowed).encode())]
+            await _respond(send, 405, _error_body(exc), allow)
+            return
+        headers = Headers(scope=scope)
+        try:
+            raw = await _read_body(headers, receive) if method == "POST" else b""
+            meta = CallMeta(
+                token=_token(headers.get("authorization")),
+                client=headers.get(CLIENT_HEADER) or "anonymous",
+            )
+            call = prepare(cmd.name, raw, meta, self.runner.service.token)
+        except CommandError as exc:
+            await _respond(send, exc.http_status, _error_body(exc))
+            return
+        except ClientDisconnect:
+            return
+        error, body = self.runner.run_json(call)
+        await _respond(send, 200 if error is None else error.http_status, body)
 
 
-async def _read_body(request: HttpRequest) -> bytes:
-    declared = request.headers.get("content-length")
+async def _read_body(headers: Headers, receive: Receive) -> bytes:
+    declared = headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_PAYLOAD_BYTES:
         raise CommandError(
             "invalid_argument",
             f"payload of {declared} bytes exceeds the limit of {MAX_PAYLOAD_BYTES}",
         )
     chunks, size = [], 0
-    async for chunk in request.stream():
+    while True:
+        message = await receive()
+        if message["type"] == "http.disconnect":
+            raise ClientDisconnect
+        chunk = message.get("body", b"")
         size += len(chunk)
         if size > MAX_PAYLOAD_BYTES:
             raise CommandError(
                 "invalid_argument", f"payload exceeds the limit of {MAX_PAYLOAD_BYTES} bytes"
             )
         chunks.append(chunk)
-    return b"".join(chunks)
+        if not message.get("more_body", False):
+            return b"".join(chunks)
+
+
+async def _respond(
+    send: Send, status: int, body: bytes, extra: list[tuple[bytes, bytes]] = ()
+) -> None:
+    headers = [
+        (b"content-type", b"application/json"),
+        (b"content-length", str(len(body)).encode()),
+        *extra,
+    ]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
 
 
 class StreamHub:
-    """Fans the per-step state out to WebSocket readers (a service state sink)."""
+    """Fans the per-step state out to WebSocket readers (a service state sink; the service
+    steps on the readers' event loop)."""
 
     def __init__(self) -> None:
-        self.loop: asyncio.AbstractEventLoop | None = None
         self.readers: set[asyncio.Queue[str]] = set()
 
     def wants(self) -> bool:
         return bool(self.readers)
 
     def send(self, state: dict[str, Any]) -> None:
-        if self.loop is None:
-            return
         text = json.dumps(state, separators=(",", ":"))
-        self.loop.call_soon_threadsafe(self._fan_out, text)
-
-    def _fan_out(self, text: str) -> None:
         for q in self.readers:
             if q.full():
                 q.get_nowait()
             q.put_nowait(text)
 
 
-def create_app(service: Service) -> FastAPI:
-    """The FastAPI app serving ``service``'s registry."""
+def create_app(runner: ServiceLoop) -> CommandRoutes:
+    """The ASGI app serving the registry on ``runner``'s loop: the command routes, and
+    FastAPI for the rest (health, OpenAPI, docs, stream)."""
+    service = runner.service
     hub = StreamHub()
     service.sinks.append(hub)
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
-        hub.loop = asyncio.get_running_loop()
         yield
         service.sinks.remove(hub)
 
@@ -113,9 +180,6 @@ def create_app(service: Service) -> FastAPI:
     @app.get("/health", tags=["service"])
     async def health() -> dict[str, Any]:
         return {"status": "ok", "scene": service.scene.id, "version": __version__}
-
-    for cmd in REGISTRY.values():
-        _add_route(app, service, cmd)
 
     @app.websocket("/v1/stream")
     async def stream(ws: WebSocket) -> None:
@@ -135,26 +199,7 @@ def create_app(service: Service) -> FastAPI:
             hub.readers.discard(q)
 
     app.openapi = lambda: _openapi(app)
-    return app
-
-
-def _add_route(app: FastAPI, service: Service, cmd: Command) -> None:
-    # A plain Starlette route: FastAPI's parameter machinery would add tens of microseconds
-    # per call for a body that prepare() validates anyway; the OpenAPI entry is built below.
-    async def endpoint(request: HttpRequest) -> Response:
-        try:
-            raw = await _read_body(request) if request.method == "POST" else b""
-            call = prepare(cmd.name, raw, _meta(request.headers), service.token)
-        except CommandError as exc:
-            return _error(exc)
-        error, body = await asyncio.wrap_future(service.submit(lambda: service.run_json(call)))
-        status = 200 if error is None else error.http_status
-        return Response(body, status_code=status, media_type="application/json")
-
-    methods = ["POST", "GET"] if cmd.get else ["POST"]
-    app.add_route(
-        f"/v1/{cmd.name}", endpoint, methods=methods, name=cmd.name, include_in_schema=False
-    )
+    return CommandRoutes(runner, app)
 
 
 ERROR_SCHEMA: dict[str, Any] = {

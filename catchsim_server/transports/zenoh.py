@@ -9,30 +9,33 @@
 
 Call metadata travels in the query attachment as JSON: ``{"token": ..., "client": ...}``.
 One queryable on ``catchsim/<scene>/cmd/*`` queues queries in a channel that the service
-thread pulls from (:meth:`Service.add_source`): it parses, runs, replies and finishes each
-query itself, and blocks in the channel when idle; an HTTP call wakes it with a query only
-this session sees. A Python callback in zenoh's thread would have to take the GIL and wake the
-service thread, which together cost more than the step they carry.
+loop polls (a :class:`~catchsim_server.service_loop.CallSource`): the loop's thread parses,
+runs, replies and finishes each query itself. While the loop does not poll, a watcher
+thread blocks in the channel and hands the next query over. A Python callback in zenoh's
+thread for every query would have to take the GIL and wake the loop, which together cost
+more than the step it carries.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import threading
 from typing import Any
 
 import zenoh
 
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import REGISTRY, CallMeta, prepare
-from catchsim_server.service import Service
+from catchsim_server.service_loop import ServiceLoop
 
 log = logging.getLogger(__name__)
 
 QUERY_QUEUE = 256
 """Queries waiting for the service thread; more make zenoh hold back the senders."""
 WAKE = "_wake"
-"""Command name of the session-local query that wakes the service thread (not a command)."""
+"""Command name of the session-local query that ends the watcher's wait at close (not a
+command: a client sending it is told so)."""
 
 
 def key_prefix(scene_id: str) -> str:
@@ -76,14 +79,15 @@ class ZenohTransport:
 
     Parameters
     ----------
-    service : Service
-        The running service.
+    runner : ServiceLoop
+        The service loop; the transport is created and closed on its thread.
     session : zenoh.Session
         An open session; the transport declares its entities on it.
     """
 
-    def __init__(self, service: Service, session: zenoh.Session) -> None:
-        self.service = service
+    def __init__(self, runner: ServiceLoop, session: zenoh.Session) -> None:
+        self.runner = runner
+        self.service = service = runner.service
         self.session = session
         prefix = key_prefix(service.scene.id)
         self._queries = session.declare_queryable(
@@ -99,36 +103,54 @@ class ZenohTransport:
         self._tracker = session.declare_publisher(
             f"{prefix}/tracker", congestion_control=zenoh.CongestionControl.BLOCK
         )
+        self._watching = threading.Event()
+        self._closed = False
+        self._watcher = threading.Thread(target=self._watch, name="catchsim-zenoh", daemon=True)
+        self._watcher.start()
         service.sinks.append(self.state_sink)
         service.sample_listeners.append(self._publish_sample)
-        service.add_source(self)
+        runner.add_source(self)
 
     def _publish_sample(self, sample: dict[str, Any]) -> None:
         if self._tracker.matching_status.matching:
             self._tracker.put(json.dumps(sample, separators=(",", ":")))
 
     def poll(self) -> bool:
-        """Serve the oldest waiting query, if any (service thread only)."""
+        """Serve the oldest waiting query, if any (loop thread)."""
         query = self._queries.try_recv()
-        return query is not None and self._serve(query)
+        if query is None:
+            return False
+        self._serve(query)
+        return True
 
-    def wait(self) -> bool:
-        """Block until a query arrives and serve it (service thread only)."""
-        return self._serve(self._queries.recv())
+    def watch(self) -> None:
+        """Have the watcher thread wait for the next query and hand it over (loop thread)."""
+        self._watching.set()
 
-    def wake(self) -> None:
-        """Make :meth:`wait` return: a query only this session sees (refused as no command)."""
-        self.session.get(self._wake_key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+    def _watch(self) -> None:
+        while True:
+            self._watching.wait()
+            query = self._queries.recv()
+            if self._closed:
+                query.drop()
+                return
+            self._watching.clear()
+            try:
+                self.runner.hand_over(lambda query=query: self._serve(query))
+            except RuntimeError:  # the loop has ended without closing the transport
+                query.drop()
+                return
 
-    def _serve(self, query: zenoh.Query) -> bool:
+    def _serve(self, query: zenoh.Query) -> None:
         with query:
             name = str(query.key_expr).rsplit("/", 1)[-1]
             payload = query.payload
             raw = payload.to_bytes() if payload is not None else b""
-            service = self.service
             try:
-                call = prepare(name, raw, meta_from_attachment(query.attachment), service.token)
-                error, body = service.run_json(call)
+                call = prepare(
+                    name, raw, meta_from_attachment(query.attachment), self.service.token
+                )
+                error, body = self.runner.run_json(call)
             except CommandError as exc:
                 error, body = exc, json.dumps(exc.body()).encode()
             try:
@@ -138,15 +160,20 @@ class ZenohTransport:
                     query.reply_err(body)
             except zenoh.ZError:  # the caller is gone; the call has run all the same
                 log.warning("could not reply to '%s'", name, exc_info=True)
-        return name != WAKE
 
     def close(self) -> None:
-        """Undeclare the transport's entities (the session stays open)."""
+        """Stop serving and undeclare the transport's entities (loop thread; the session
+        stays open)."""
         if self.state_sink in self.service.sinks:
             self.service.sinks.remove(self.state_sink)
         if self._publish_sample in self.service.sample_listeners:
             self.service.sample_listeners.remove(self._publish_sample)
-        self.service.remove_source(self)
+        self.runner.remove_source(self)
+        self._closed = True
+        self._watching.set()
+        # the watcher may be blocked in the channel: a query only this session sees ends it
+        self.session.get(self._wake_key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        self._watcher.join(timeout=2.0)
         self._queries.undeclare()
         self.state_sink.publisher.undeclare()
         self._tracker.undeclare()
