@@ -7,7 +7,9 @@ Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1
 
 * in process: the service's full command path (prepare, validate, handler, JSON) with no
   transport;
-* zenoh and HTTP: the same command from another process to ``catchsim-server``;
+* zenoh and HTTP: the same command from another process to ``catchsim-server``, and, for
+  context, to a second server started with ``--busy-poll 0`` (its loop sleeps between
+  calls);
 * the in-process step again with a round trip's idling before each call, for context:
   the server's thread waits that long between steps and finds its caches cold;
 * raw echoes, each returning a payload the size of a step reply: a zenoh queryable
@@ -101,6 +103,8 @@ def main() -> None:
     pecho = start_echo("zenoh-polled", f"tcp/127.0.0.1:{pport}")
     hecho = start_echo("http", f"127.0.0.1:{hport}")
     srv = EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]).start()
+    lazy = EmbeddedServer("catch_6dof", extra_args=["--camera", "off", "--busy-poll", "0"])
+    lazy.start()
     try:
         echo_wire = ZenohWire([f"tcp/127.0.0.1:{zport}", f"tcp/127.0.0.1:{pport}"], scene="bench")
         time.sleep(0.3)
@@ -117,13 +121,17 @@ def main() -> None:
             return once
 
         echo_http = httpx.Client(base_url=f"http://127.0.0.1:{hport}", trust_env=False)
-        z = ZenohWire([srv.zenoh_endpoint], client_id="bench")
-        z.call("start", {})
-        h = httpx.Client(
-            base_url=srv.http_url,
-            trust_env=False,
-            headers={"content-type": "application/json", "x-catchsim-client": "bench"},
+        z, z0 = (ZenohWire([s.zenoh_endpoint], client_id="bench") for s in (srv, lazy))
+        h, h0 = (
+            httpx.Client(
+                base_url=s.http_url,
+                trust_env=False,
+                headers={"content-type": "application/json", "x-catchsim-client": "bench"},
+            )
+            for s in (srv, lazy)
         )
+        for wire in (z, z0):
+            wire.call("start", {})
         figures = {
             "local": local_once,
             "zecho": echo_once(queriers[0]),
@@ -131,6 +139,8 @@ def main() -> None:
             "hecho": lambda: echo_http.post("/echo", content=payload).content,
             "zstep": lambda: z.call("step", {"n": 1}),
             "hstep": lambda: h.post("/v1/step", content=raw_step).content,
+            "zstep0": lambda: z0.call("step", {"n": 1}),
+            "hstep0": lambda: h0.post("/v1/step", content=raw_step).content,
         }
         times: dict[str, list[float]] = {k: [] for k in figures}
         for fn in figures.values():
@@ -153,13 +163,14 @@ def main() -> None:
             realtime.append(args.steps * 0.01 / (time.perf_counter() - wall))
         for querier in queriers:
             querier.undeclare()
-        for closable in (echo_wire, echo_http, z, h):
+        for closable in (echo_wire, echo_http, z, h, z0, h0):
             closable.close()
     finally:
         zecho.terminate()
         pecho.terminate()
         hecho.terminate()
         srv.stop()
+        lazy.stop()
         local.close()
 
     med = {k: statistics.median(v) * 1e6 for k, v in times.items()}
@@ -179,9 +190,16 @@ def main() -> None:
         (f"raw FastAPI echo ({size} B)", f"{med['hecho']:.0f} us", "floor"),
         ("zenoh step round trip", f"{med['zstep']:.0f} us", ""),
         ("HTTP step round trip", f"{med['hstep']:.0f} us", ""),
+        ("  zenoh step, server with --busy-poll 0", f"{med['zstep0']:.0f} us", "context"),
+        ("  HTTP step, server with --busy-poll 0", f"{med['hstep0']:.0f} us", "context"),
         ("zenoh step / (callback echo + in-process)", f"{z_ratio:.2f} x", "<= 1.3 x"),
         ("zenoh step / (polled echo + in-process)", f"{p_ratio:.2f} x", "tighter floor"),
         ("HTTP step / (FastAPI echo + in-process)", f"{h_ratio:.2f} x", "<= 1.3 x"),
+        (
+            "  same, server with --busy-poll 0",
+            f"{med['hstep0'] / (med['hecho'] + med['local']):.2f} x",
+            "context",
+        ),
         (
             "catch_6dof over zenoh, 100 Hz, no camera",
             f"{statistics.median(realtime):.1f} x real time (windows: {windows})",

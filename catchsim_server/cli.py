@@ -13,6 +13,7 @@ import argparse
 import asyncio
 import math
 import os
+import signal
 import socket
 import sys
 from collections.abc import Callable, Sequence
@@ -216,8 +217,14 @@ async def _serve(service, session, sock: socket.socket | None, busy_poll: float,
         transport = ZenohTransport(runner, session)
     try:
         if sock is None:
+            stop = asyncio.Event()
+            loop = asyncio.get_running_loop()
+            # the loop's own handlers: a Python-level one would wait for the idle loop to
+            # run Python code again, which without HTTP's timers it never does
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.add_signal_handler(sig, stop.set)
             print(ready, flush=True)
-            await asyncio.Event().wait()
+            await stop.wait()
         else:
             await _serve_http(runner, sock, ready)
     finally:

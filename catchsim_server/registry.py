@@ -3,8 +3,7 @@
 A :class:`Command` is a name, a request model, a response model and a handler taking the
 service. Transports never see handlers: they hand raw JSON bytes and call metadata (token,
 client id) to :func:`prepare`, which authenticates, bounds the size, parses and validates,
-and run the returned call on the service thread (HTTP prepares in its event loop, zenoh on
-the service thread itself).
+and have the returned call run on the service loop's thread, where both of them prepare too.
 """
 
 from __future__ import annotations
@@ -99,7 +98,7 @@ class CallMeta:
 
 @dataclass(frozen=True)
 class PreparedCall:
-    """A validated request, ready to run on the service thread."""
+    """A validated request, ready to run on the service loop's thread."""
 
     command: Command
     request: Request

@@ -1,15 +1,18 @@
-"""The server's command line: ready line, bad scenes, busy ports, bad flags."""
+"""The server's command line: ready line, bad scenes, busy ports, bad flags, signals."""
 
 from __future__ import annotations
 
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from catchsim_client.embedded import free_port
+from catchsim_client.wire import ZenohWire
 from catchsim_server.scene import SceneError, load_scene
 
 CLI = [sys.executable, "-m", "catchsim_server.cli"]
@@ -115,3 +118,34 @@ def test_help_lists_the_contract_flags() -> None:
 def test_bad_durations_fail_clearly(flag: str, value: str) -> None:
     done = run_cli(flag, value, "--no-zenoh")
     assert done.returncode != 0 and f"argument {flag}: must be a" in done.stderr
+
+
+@pytest.mark.parametrize(
+    ("transports", "sig"),
+    [("both", signal.SIGINT), ("zenoh only", signal.SIGINT), ("zenoh only", signal.SIGTERM)],
+)
+def test_server_stops_on_a_signal(transports: str, sig: signal.Signals) -> None:
+    http = ["--no-http"] if transports == "zenoh only" else ["--http", f"127.0.0.1:{free_port()}"]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [*CLI, "--camera", "off", "--listen", endpoint, *http],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        while not (line := proc.stdout.readline()).startswith("catchsim-server ready"):
+            assert line, "server exited before it was ready"
+        wire = ZenohWire([endpoint], client_id="signalled")
+        try:
+            wire.call("start", {})
+            wire.call("step", {"n": 3})
+        finally:
+            wire.close()
+        time.sleep(0.2)  # idle: the loop blocks, which must not hide the signal
+        proc.send_signal(sig)
+        assert proc.wait(timeout=15) == 0
+        assert "Traceback" not in proc.stdout.read()
+    finally:
+        proc.kill()
+        proc.wait()

@@ -1,8 +1,9 @@
-"""How calls reach the service thread: zenoh queries pulled from a channel (busy-polled
-after each call, blocking when idle) and HTTP calls pushed to a queue that wakes it."""
+"""How calls reach the service loop: HTTP in its handlers, zenoh queries polled from a
+channel after each call (busy-polling) or handed over by a watcher thread when idle."""
 
 from __future__ import annotations
 
+import threading
 import time
 
 import pytest
@@ -14,8 +15,9 @@ from catchsim_client.wire import RemoteError
 
 @pytest.mark.parametrize("busy_poll", ["0", "0.002"])
 def test_calls_across_transports_and_idle_gaps_are_all_served(busy_poll: str) -> None:
-    """Each gap leaves the thread in another wait: spinning, blocked in the zenoh channel
-    (an HTTP call must wake it), waiting on its queue (a zenoh call must be polled)."""
+    """Each gap leaves the loop in another state: polling after a call (a zenoh query must
+    be polled, an HTTP request served between polls), or blocked with the watcher thread
+    waiting in the zenoh channel (a query must be handed over, HTTP must wake the loop)."""
     with (
         EmbeddedServer(
             "catch_6dof", extra_args=["--camera", "off", "--busy-poll", busy_poll]
@@ -41,3 +43,27 @@ def test_the_wake_up_key_is_not_a_command(server: EmbeddedServer) -> None:
         with pytest.raises(RemoteError) as err:
             z.call("_wake")
     assert err.value.code == "not_found"
+
+
+def test_http_reads_while_another_client_steps_over_zenoh(server: EmbeddedServer) -> None:
+    """Both transports at once: every zenoh step and every HTTP read is served, in order."""
+    with (
+        Client.zenoh([server.zenoh_endpoint], client_id="stepper") as z,
+        Client.http(server.http_url, client_id="reader") as h,
+    ):
+        z.reset(seed=3)
+        z.start()
+        steps: list[int] = []
+
+        def step_300() -> None:
+            steps.extend(z.step()["step"] for _ in range(300))
+
+        stepper = threading.Thread(target=step_300)
+        stepper.start()
+        seen = [h.info(refresh=True)["step"] for _ in range(60)]
+        stepper.join(timeout=60)
+        assert steps == list(range(1, 301))
+        assert seen == sorted(seen) and all(0 <= s <= 300 for s in seen)
+        assert h.info(refresh=True)["step"] == 300
+        z.stop()
+        z.call("release_control")  # the session's other tests step as another client

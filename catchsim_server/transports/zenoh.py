@@ -32,7 +32,7 @@ from catchsim_server.service_loop import ServiceLoop
 log = logging.getLogger(__name__)
 
 QUERY_QUEUE = 256
-"""Queries waiting for the service thread; more make zenoh hold back the senders."""
+"""Queries waiting for the service loop; more make zenoh hold back the senders."""
 WAKE = "_wake"
 """Command name of the session-local query that ends the watcher's wait at close (not a
 command: a client sending it is told so)."""
@@ -174,6 +174,7 @@ class ZenohTransport:
         # the watcher may be blocked in the channel: a query only this session sees ends it
         self.session.get(self._wake_key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
         self._watcher.join(timeout=2.0)
-        self._queries.undeclare()
+        if not self._watcher.is_alive():  # else it still holds the channel: the session's
+            self._queries.undeclare()  # close will undeclare it
         self.state_sink.publisher.undeclare()
         self._tracker.undeclare()
