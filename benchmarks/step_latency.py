@@ -8,8 +8,9 @@ Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1
 * in process: the service's full command path (prepare, validate, handler, JSON) with no
   transport;
 * zenoh and HTTP: the same command from another process to ``catchsim-server``, and, for
-  context, to a second server started with ``--busy-poll 0`` (its loop sleeps between
-  calls);
+  context, afterwards and with its own echo and in-process rounds, to a server started with
+  ``--busy-poll 0`` (its loop sleeps between calls), so that a second server does not run
+  beside the headline figures;
 * the in-process step again with a round trip's idling before each call, for context:
   the server's thread waits that long between steps and finds its caches cold;
 * raw echoes, each returning a payload the size of a step reply: a zenoh queryable
@@ -104,7 +105,29 @@ def main() -> None:
     hecho = start_echo("http", f"127.0.0.1:{hport}")
     srv = EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]).start()
     lazy = EmbeddedServer("catch_6dof", extra_args=["--camera", "off", "--busy-poll", "0"])
-    lazy.start()
+    times: dict[str, list[float]] = {}
+
+    def rounds(figures: dict[str, Callable[[], object]], idle: bool) -> None:
+        for fn in figures.values():
+            timed(fn, 0, warmup=200)
+        for _ in range(args.rounds):
+            for key, fn in figures.items():
+                # let the previous block's busy-polling end before this one starts
+                time.sleep(0.01)
+                times.setdefault(key, []).extend(timed(fn, per_round, warmup=10))
+            if idle:
+                # the server's thread idles between calls for a round trip; caches go cold
+                times.setdefault("idle", []).extend(
+                    timed(local_once, per_round, warmup=0, gap=IDLE_GAP)
+                )
+
+    def http_client(server: EmbeddedServer) -> httpx.Client:
+        return httpx.Client(
+            base_url=server.http_url,
+            trust_env=False,
+            headers={"content-type": "application/json", "x-catchsim-client": "bench"},
+        )
+
     try:
         echo_wire = ZenohWire([f"tcp/127.0.0.1:{zport}", f"tcp/127.0.0.1:{pport}"], scene="bench")
         time.sleep(0.3)
@@ -121,38 +144,24 @@ def main() -> None:
             return once
 
         echo_http = httpx.Client(base_url=f"http://127.0.0.1:{hport}", trust_env=False)
-        z, z0 = (ZenohWire([s.zenoh_endpoint], client_id="bench") for s in (srv, lazy))
-        h, h0 = (
-            httpx.Client(
-                base_url=s.http_url,
-                trust_env=False,
-                headers={"content-type": "application/json", "x-catchsim-client": "bench"},
-            )
-            for s in (srv, lazy)
+        z = ZenohWire([srv.zenoh_endpoint], client_id="bench")
+        h = http_client(srv)
+        z.call("start", {})
+
+        def hecho_once() -> bytes:
+            return echo_http.post("/echo", content=payload).content
+
+        rounds(
+            {
+                "local": local_once,
+                "zecho": echo_once(queriers[0]),
+                "pecho": echo_once(queriers[1]),
+                "hecho": hecho_once,
+                "zstep": lambda: z.call("step", {"n": 1}),
+                "hstep": lambda: h.post("/v1/step", content=raw_step).content,
+            },
+            idle=True,
         )
-        for wire in (z, z0):
-            wire.call("start", {})
-        figures = {
-            "local": local_once,
-            "zecho": echo_once(queriers[0]),
-            "pecho": echo_once(queriers[1]),
-            "hecho": lambda: echo_http.post("/echo", content=payload).content,
-            "zstep": lambda: z.call("step", {"n": 1}),
-            "hstep": lambda: h.post("/v1/step", content=raw_step).content,
-            "zstep0": lambda: z0.call("step", {"n": 1}),
-            "hstep0": lambda: h0.post("/v1/step", content=raw_step).content,
-        }
-        times: dict[str, list[float]] = {k: [] for k in figures}
-        for fn in figures.values():
-            timed(fn, 0, warmup=200)
-        times["idle"] = []
-        for _ in range(args.rounds):
-            for key, fn in figures.items():
-                # let the previous block's busy-polling end before this one starts
-                time.sleep(0.01)
-                times[key] += timed(fn, per_round, warmup=10)
-            # the server's thread idles between calls for a round trip; caches go cold
-            times["idle"] += timed(local_once, per_round, warmup=0, gap=IDLE_GAP)
         z.call("stop", {})
         z.call("start", {})
         realtime = []
@@ -161,9 +170,25 @@ def main() -> None:
             for _ in range(args.steps):
                 z.call("step", {"n": 1})
             realtime.append(args.steps * 0.01 / (time.perf_counter() - wall))
+        for closable in (z, h):
+            closable.close()
+        srv.stop()
+        lazy.start()
+        z0 = ZenohWire([lazy.zenoh_endpoint], client_id="bench")
+        h0 = http_client(lazy)
+        z0.call("start", {})
+        rounds(
+            {
+                "local0": local_once,
+                "hecho0": hecho_once,
+                "zstep0": lambda: z0.call("step", {"n": 1}),
+                "hstep0": lambda: h0.post("/v1/step", content=raw_step).content,
+            },
+            idle=False,
+        )
         for querier in queriers:
             querier.undeclare()
-        for closable in (echo_wire, echo_http, z, h, z0, h0):
+        for closable in (echo_wire, echo_http, z0, h0):
             closable.close()
     finally:
         zecho.terminate()
@@ -197,7 +222,7 @@ def main() -> None:
         ("HTTP step / (FastAPI echo + in-process)", f"{h_ratio:.2f} x", "<= 1.3 x"),
         (
             "  same, server with --busy-poll 0",
-            f"{med['hstep0'] / (med['hecho'] + med['local']):.2f} x",
+            f"{med['hstep0'] / (med['hecho0'] + med['local0']):.2f} x",
             "context",
         ),
         (
