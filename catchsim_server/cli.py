@@ -17,8 +17,15 @@ import signal
 import socket
 import sys
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 from catchsim_server.scene import SceneError, load_scene
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from catchsim_server.service import Service
+    from catchsim_server.service_loop import ServiceLoop
 
 TOKEN_ENV = "CATCHSIM_TOKEN"
 
@@ -185,8 +192,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         ready += f" http=http://{args.http[0]}:{args.http[1]}"
     try:
-        with asyncio.Runner(loop_factory=_loop_factory()) as runner:
-            runner.run(_serve(service, session, sock, args.busy_poll, ready))
+        with asyncio.Runner(loop_factory=_loop_factory()) as aio:
+            aio.run(_serve(service, session, sock, args.busy_poll, ready))
     except KeyboardInterrupt:
         pass
     finally:
@@ -204,7 +211,13 @@ def _loop_factory() -> Callable[[], asyncio.AbstractEventLoop] | None:
     return uvloop.new_event_loop
 
 
-async def _serve(service, session, sock: socket.socket | None, busy_poll: float, ready: str):
+async def _serve(
+    service: Service,
+    session: zenoh.Session | None,
+    sock: socket.socket | None,
+    busy_poll: float,
+    ready: str,
+) -> None:
     """Serve ``service`` on this event loop until interrupted: zenoh on ``session``, HTTP on
     ``sock`` (either may be None)."""
     from catchsim_server.service_loop import ServiceLoop
@@ -233,7 +246,7 @@ async def _serve(service, session, sock: socket.socket | None, busy_poll: float,
         runner.close()
 
 
-async def _serve_http(runner, sock: socket.socket, ready: str) -> None:
+async def _serve_http(runner: ServiceLoop, sock: socket.socket, ready: str) -> None:
     import uvicorn
 
     from catchsim_server.transports.http import create_app

@@ -2,7 +2,7 @@
 
 * ``POST /v1/<command>`` with the request model as JSON; ``GET /v1/<command>`` as an alias
   for commands without required fields; errors are 4xx (5xx only for ``internal``) with
-  the error body;
+  the error body, including an unknown command (404) and another method (405);
 * ``GET /health``; OpenAPI at ``/openapi.json``, docs at ``/docs``;
 * ``WS /v1/stream``: the per-step state as JSON text messages (slow readers skip states).
 
