@@ -13,7 +13,6 @@ running, with calls served in between.
 from __future__ import annotations
 
 import json
-import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,7 +29,6 @@ from catchsim_server.tracker import Tracker
 from catchsim_server.world import World
 
 RunState = Literal["stopped", "running", "paused"]
-log = logging.getLogger(__name__)
 
 
 class StateSink(Protocol):
