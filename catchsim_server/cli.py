@@ -191,6 +191,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         ready += " http=off"
     else:
         ready += f" http=http://{args.http[0]}:{args.http[1]}"
+    # SIGTERM ends the server like SIGINT: uvicorn shuts down gracefully, then re-raises the
+    # signal to this handler, and the finally-blocks close zenoh and physics
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         with asyncio.Runner(loop_factory=_loop_factory()) as aio:
             aio.run(_serve(service, session, sock, args.busy_poll, ready))
@@ -201,6 +204,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             session.close()
         service.close()
     return 0
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _loop_factory() -> Callable[[], asyncio.AbstractEventLoop] | None:

@@ -122,7 +122,12 @@ def test_bad_durations_fail_clearly(flag: str, value: str) -> None:
 
 @pytest.mark.parametrize(
     ("transports", "sig"),
-    [("both", signal.SIGINT), ("zenoh only", signal.SIGINT), ("zenoh only", signal.SIGTERM)],
+    [
+        ("both", signal.SIGINT),
+        ("both", signal.SIGTERM),
+        ("zenoh only", signal.SIGINT),
+        ("zenoh only", signal.SIGTERM),
+    ],
 )
 def test_server_stops_on_a_signal(transports: str, sig: signal.Signals) -> None:
     http = ["--no-http"] if transports == "zenoh only" else ["--http", f"127.0.0.1:{free_port()}"]
