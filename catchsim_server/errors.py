@@ -6,6 +6,7 @@ code to a status below, zenoh sends the same body as an error reply.
 
 from __future__ import annotations
 
+import json
 from typing import Literal
 
 ErrorCode = Literal[
@@ -49,6 +50,10 @@ class CommandError(Exception):
     def body(self) -> dict:
         """The wire body."""
         return {"error": {"code": self.code, "message": self.message, "field": self.field}}
+
+    def body_json(self) -> bytes:
+        """The wire body, JSON-encoded."""
+        return json.dumps(self.body()).encode()
 
     @property
     def http_status(self) -> int:

@@ -12,7 +12,6 @@ running, with calls served in between.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -220,10 +219,10 @@ class Service:
         try:
             return None, self._execute(call).model_dump_json().encode()
         except CommandError as exc:
-            return exc, json.dumps(exc.body()).encode()
+            return exc, exc.body_json()
         except Exception as exc:
             err = CommandError("internal", f"{type(exc).__name__}: {exc}")
-            return err, json.dumps(err.body()).encode()
+            return err, err.body_json()
 
     def close(self) -> None:
         """Disconnect physics."""

@@ -32,8 +32,8 @@ log = logging.getLogger(__name__)
 class CallSource(Protocol):
     """A transport's queue of calls that the loop pulls and serves itself (zenoh)."""
 
-    def poll(self) -> bool:
-        """Serve the oldest waiting call, if any; return whether there was one (loop thread)."""
+    def poll(self) -> None:
+        """Serve the oldest waiting call, if any (loop thread)."""
         ...
 
     def watch(self) -> None:

@@ -19,9 +19,12 @@ def guarded():
 def test_calls_without_the_right_token_are_refused(guarded: EmbeddedServer) -> None:
     for token in (None, "wrong"):
         headers = {"authorization": f"Bearer {token}"} if token else {}
-        r = httpx.post(f"{guarded.http_url}/v1/info", json={}, headers=headers, trust_env=False)
-        assert r.status_code == 401
-        assert r.json()["error"]["code"] == "unauthenticated"
+        for command in ("info", "no_such_command"):  # no hint of which names exist
+            r = httpx.post(
+                f"{guarded.http_url}/v1/{command}", json={}, headers=headers, trust_env=False
+            )
+            assert r.status_code == 401
+            assert r.json()["error"]["code"] == "unauthenticated"
         with pytest.raises(RemoteError) as err:
             ZenohWire([guarded.zenoh_endpoint], scene="catch_6dof", token=token).call("info", {})
         assert err.value.code == "unauthenticated"

@@ -246,10 +246,12 @@ def test_http_errors_use_4xx_with_the_body(server) -> None:
     }
 
 
-def test_http_unknown_command_and_wrong_method_get_the_error_body(server) -> None:
+def test_http_unknown_command_and_wrong_method_get_the_error_body(server, zclient) -> None:
     url = server.http_url
     r = httpx.post(f"{url}/v1/no_such_command", json={}, trust_env=False)
-    assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
+    assert r.status_code == 404
+    assert r.json() == raw_call(zclient, "no_such_command", b"{}")[1]  # zenoh's, field and all
+    assert r.json()["error"]["field"] == "command"
     assert "no_such_command" in r.json()["error"]["message"]
     before = httpx.get(f"{url}/v1/info", trust_env=False).json()
     r = httpx.get(f"{url}/v1/get_object_pose", trust_env=False)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -28,10 +28,11 @@ from starlette.types import Receive, Scope, Send
 
 from catchsim_server import __version__
 from catchsim_server.errors import HTTP_STATUS, CommandError
-from catchsim_server.registry import MAX_PAYLOAD_BYTES, REGISTRY, CallMeta, Command, prepare
+from catchsim_server.registry import MAX_PAYLOAD_BYTES, REGISTRY, CallMeta, prepare
 from catchsim_server.service_loop import ServiceLoop
 
 CLIENT_HEADER = "x-catchsim-client"
+COMMAND_PREFIX = "/v1/"
 STREAM_QUEUE = 64
 """States buffered per WebSocket reader before the oldest are dropped."""
 
@@ -42,17 +43,14 @@ def _token(authorization: str | None) -> str | None:
     return None
 
 
-def _error_body(exc: CommandError) -> bytes:
-    return json.dumps(exc.body()).encode()
-
-
 class CommandRoutes:
     """ASGI app serving ``/v1/<command>`` itself and everything else through ``fallback``.
 
-    The command routes are the hot path of a stepping client: taking them through
-    FastAPI's middleware, router and telemetry check cost 70 us per call in process
-    (``step`` 149 us against 77 us bare), more than the transport's own work, for a body
-    that :func:`~catchsim_server.registry.prepare` validates anyway.
+    The command routes are the hot path of a stepping client: through FastAPI's
+    middleware, router and telemetry check (and the former hand-over to a service thread) a
+    ``step`` cost 149 us in process, here 82-86 us, bare 77 us, for a body that
+    :func:`~catchsim_server.registry.prepare` validates anyway. Unknown names go to
+    ``prepare`` too, so they get the same error as on zenoh.
 
     Parameters
     ----------
@@ -65,39 +63,35 @@ class CommandRoutes:
     def __init__(self, runner: ServiceLoop, fallback: FastAPI) -> None:
         self.runner = runner
         self.fallback = fallback
-        self.commands = {f"/v1/{name}": cmd for name, cmd in REGISTRY.items()}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        cmd = self.commands.get(scope["path"]) if scope["type"] == "http" else None
-        if cmd is None and scope["type"] == "http" and scope["path"].startswith("/v1/"):
-            name = scope["path"][4:]
-            exc = CommandError("not_found", f"no command '{name}'")
-            await _respond(send, exc.http_status, _error_body(exc))
-        elif cmd is None:
-            await self.fallback(scope, receive, send)
+        if scope["type"] == "http" and scope["path"].startswith(COMMAND_PREFIX):
+            await self._serve(scope["path"][len(COMMAND_PREFIX) :], scope, receive, send)
         else:
-            await self._serve(cmd, scope, receive, send)
+            await self.fallback(scope, receive, send)
 
-    async def _serve(self, cmd: Command, scope: Scope, receive: Receive, send: Send) -> None:
+    async def _serve(self, name: str, scope: Scope, receive: Receive, send: Send) -> None:
+        cmd = REGISTRY.get(name)
         method = scope["method"]
-        allowed = ("POST", "GET") if cmd.get else ("POST",)
-        if method not in allowed:
-            exc = CommandError(
-                "invalid_argument", f"'{cmd.name}' takes {' or '.join(allowed)}, not {method}"
-            )
-            allow = [(b"allow", ", ".join(allowed).encode())]
-            await _respond(send, 405, _error_body(exc), allow)
-            return
+        if cmd is not None:
+            allowed = ("POST", "GET") if cmd.get else ("POST",)
+            if method not in allowed:
+                exc = CommandError(
+                    "invalid_argument", f"'{name}' takes {' or '.join(allowed)}, not {method}"
+                )
+                allow = [(b"allow", ", ".join(allowed).encode())]
+                await _respond(send, 405, exc.body_json(), allow)
+                return
         headers = Headers(scope=scope)
         try:
-            raw = await _read_body(headers, receive) if method == "POST" else b""
+            raw = await _read_body(headers, receive) if cmd and method == "POST" else b""
             meta = CallMeta(
                 token=_token(headers.get("authorization")),
                 client=headers.get(CLIENT_HEADER) or "anonymous",
             )
-            call = prepare(cmd.name, raw, meta, self.runner.service.token)
+            call = prepare(name, raw, meta, self.runner.service.token)
         except CommandError as exc:
-            await _respond(send, exc.http_status, _error_body(exc))
+            await _respond(send, exc.http_status, exc.body_json())
             return
         except ClientDisconnect:
             return
@@ -129,7 +123,7 @@ async def _read_body(headers: Headers, receive: Receive) -> bytes:
 
 
 async def _respond(
-    send: Send, status: int, body: bytes, extra: list[tuple[bytes, bytes]] = ()
+    send: Send, status: int, body: bytes, extra: Sequence[tuple[bytes, bytes]] = ()
 ) -> None:
     headers = [
         (b"content-type", b"application/json"),

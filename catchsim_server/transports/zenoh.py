@@ -115,13 +115,11 @@ class ZenohTransport:
         if self._tracker.matching_status.matching:
             self._tracker.put(json.dumps(sample, separators=(",", ":")))
 
-    def poll(self) -> bool:
+    def poll(self) -> None:
         """Serve the oldest waiting query, if any (loop thread)."""
         query = self._queries.try_recv()
-        if query is None:
-            return False
-        self._serve(query)
-        return True
+        if query is not None:
+            self._serve(query)
 
     def watch(self) -> None:
         """Have the watcher thread wait for the next query and hand it over (loop thread)."""
@@ -152,7 +150,7 @@ class ZenohTransport:
                 )
                 error, body = self.runner.run_json(call)
             except CommandError as exc:
-                error, body = exc, json.dumps(exc.body()).encode()
+                error, body = exc, exc.body_json()
             try:
                 if error is None:
                     query.reply(self._reply_keys[name], body)
