@@ -6,6 +6,8 @@
 
 Each method is one command of the server's registry (docs/api.md) and returns its response
 dict; a refusal raises :class:`~catchsim_client.wire.RemoteError` with the typed error.
+Closing (or leaving the ``with`` block) gives the control lease up, so the next client may
+take control at once instead of waiting out ``--lease-timeout``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,28 @@ from typing import Any
 from catchsim_client.wire import HttpWire, RemoteError, StateCallback, Wire, ZenohWire
 
 __all__ = ["Client", "RemoteError"]
+
+READ_ONLY_COMMANDS = frozenset(
+    {
+        "info",
+        "get_object_handle",
+        "get_object_pose",
+        "get_object_velocity",
+        "get_joint_state",
+        "get_signal",
+        "release_control",
+        "get_lease",
+        "get_tracker_samples",
+        "get_camera_image",
+        "get_ground_truth",
+    }
+)
+"""Commands that never take the control lease (the registry's non-control ones); any other
+command, known or not, may have taken it."""
+
+CLOSE_TIMEOUT = 2.0
+"""Longest wait (s) for the ``release_control`` sent on close, so closing against a server
+that is gone or stuck does not take the wire's full timeout."""
 
 
 class Client:
@@ -31,6 +55,8 @@ class Client:
         self.wire = wire
         self.scene = wire.scene
         self._info: dict[str, Any] | None = None
+        self._may_hold_lease = False
+        self._closed = False
 
     @classmethod
     def zenoh(cls, connect: Sequence[str], **kwargs: Any) -> Client:
@@ -49,11 +75,26 @@ class Client:
         self.close()
 
     def close(self) -> None:
-        """Close the connection (the server keeps running)."""
-        self.wire.close()
+        """Give the control lease up if this client may hold it, then close the connection.
+
+        The server keeps running. Never raises for a server that is gone (the lease then
+        lapses there on its own); closing twice does nothing.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._may_hold_lease:
+                self.wire.call("release_control", {}, timeout=CLOSE_TIMEOUT)
+        except RemoteError:
+            pass  # nothing left to release on a server we cannot reach
+        finally:
+            self.wire.close()
 
     def call(self, command: str, **request: Any) -> dict[str, Any]:
         """Send any registry command; ``None`` fields are left out."""
+        if command not in READ_ONLY_COMMANDS:
+            self._may_hold_lease = True
         return self.wire.call(command, {k: v for k, v in request.items() if v is not None})
 
     # info ---------------------------------------------------------------------------------

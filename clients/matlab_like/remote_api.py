@@ -27,6 +27,10 @@ the values. Operation modes:
 
 Streamed values come from the per-step state (joint positions, object poses, signals), so
 ``buffer`` reads are as fresh as the last step the server ran.
+
+A refused call returns ``simx_return_remote_error_flag`` (or ``simx_return_timeout_flag`` if
+the server did not answer) and keeps the reason, which :func:`simxGetLastErrors` returns, as
+V-REP's server kept its error strings for the client that caused them.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from __future__ import annotations
 import itertools
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,6 +68,9 @@ sim_handle_parent = -11
 sim_handle_all = -2
 _WORLD = -1
 
+MAX_ERRORS = 50
+"""Error messages kept per connection, oldest dropped first (V-REP kept the last 50)."""
+
 
 @dataclass
 class _Connection:
@@ -72,6 +80,7 @@ class _Connection:
     streamed: set[tuple[str, Any]] = field(default_factory=set)
     last_step: dict[str, Any] | None = None
     fresh: threading.Condition = field(default_factory=threading.Condition)
+    errors: deque[str] = field(default_factory=lambda: deque(maxlen=MAX_ERRORS))
 
 
 _connections: dict[int, _Connection] = {}
@@ -123,17 +132,14 @@ def simxStart(
 
 
 def simxFinish(clientID: int) -> None:
-    """Close one connection (giving up the control lease), or all with ``clientID = -1``."""
+    """Close one connection (giving up the control lease), or all with ``clientID = -1``.
+
+    The next client may take control at once; a server that is gone is no error.
+    """
     ids = list(_connections) if clientID == -1 else [clientID]
     for cid in ids:
         conn = _connections.pop(cid, None)
         if conn is not None:
-            if conn.unsubscribe is not None:
-                conn.unsubscribe()
-            try:
-                conn.client.call("release_control")
-            except RemoteError:
-                pass  # the server may already be gone; closing is all that is left
             conn.client.close()
 
 
@@ -153,7 +159,25 @@ def _blocking(clientID: int, command: str, **request: Any) -> tuple[int, dict[st
     try:
         return simx_return_ok, conn.client.call(command, **request)
     except RemoteError as exc:
+        conn.errors.append(f"{command}: {exc}")
         return _code(exc), None
+
+
+def simxGetLastErrors(clientID: int, operationMode: int) -> tuple[int, list[str]]:
+    """The messages of this connection's refused calls since the last read, oldest first.
+
+    V-REP's signature and return shape, ``(returnCode, errorStrings)``; reading clears
+    them, as in V-REP. V-REP fetched them from the server (``simx_opmode_blocking``);
+    catchsim's replies carry each refusal's message already, so every operation mode
+    returns them with no round trip. At most the last :data:`MAX_ERRORS` are kept. Each
+    is ``"<command>: <code>: <message>"`` with the field when the server named one.
+    """
+    conn = _conn(clientID)
+    if conn is None:
+        return simx_return_initialize_error_flag, []
+    messages = list(conn.errors)
+    conn.errors.clear()
+    return simx_return_ok, messages
 
 
 def _streamed(conn: _Connection, key: tuple[str, Any], opmode: int, extract) -> tuple[int, Any]:
@@ -170,7 +194,12 @@ def _streamed(conn: _Connection, key: tuple[str, Any], opmode: int, extract) -> 
                     conn.latest = state
                     conn.fresh.notify_all()
 
-            conn.unsubscribe = conn.client.subscribe_state(keep)
+            try:
+                conn.unsubscribe = conn.client.subscribe_state(keep)
+            except RemoteError as exc:
+                conn.streamed.discard(key)
+                conn.errors.append(f"subscribe: {exc}")
+                return _code(exc), None
     elif key not in conn.streamed:
         return simx_return_novalue_flag, None
     with conn.fresh:
@@ -435,10 +464,14 @@ def _camera_image(clientID: int, sensorHandle: int, depth: bool) -> tuple[int, d
     conn = _conn(clientID)
     if conn is None:
         return simx_return_initialize_error_flag, None
-    cameras = {
-        o["handle"]: o["name"] for o in conn.client.info()["objects"] if o["type"] == "camera"
-    }
+    try:
+        objects = conn.client.info()["objects"]
+    except RemoteError as exc:
+        conn.errors.append(f"info: {exc}")
+        return _code(exc), None
+    cameras = {o["handle"]: o["name"] for o in objects if o["type"] == "camera"}
     if sensorHandle not in cameras:
+        conn.errors.append(f"get_camera_image: object {sensorHandle} is not a camera")
         return simx_return_remote_error_flag, None
     return _blocking(clientID, "get_camera_image", name=cameras[sensorHandle], depth=depth)
 

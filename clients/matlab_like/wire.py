@@ -2,12 +2,14 @@
 
 Both wires raise :class:`RemoteError` with the server's typed error (``code``, ``message``,
 ``field``) and offer a state subscription (zenoh subscriber / WebSocket) that calls back with
-each per-step state dict.
+each per-step state dict. Subscriptions run their callbacks on daemon threads, so a script
+that ends without closing its wire still exits.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import threading
 import uuid
 from collections.abc import Callable, Sequence
@@ -39,15 +41,28 @@ class Wire(Protocol):
 
     scene: str
 
-    def call(self, command: str, request: dict[str, Any]) -> dict[str, Any]: ...
+    def call(
+        self, command: str, request: dict[str, Any], timeout: float | None = None
+    ) -> dict[str, Any]: ...
 
     def subscribe(self, topic: str, callback: StateCallback) -> Callable[[], None]: ...
 
     def close(self) -> None: ...
 
 
+_log = logging.getLogger(__name__)
+
+
 def _dumps(obj: dict[str, Any]) -> bytes:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _deliver(callback: StateCallback, payload: bytes | str) -> None:
+    # One bad state or a bug in the callback must not end the subscription.
+    try:
+        callback(json.loads(payload))
+    except Exception:
+        _log.exception("state callback failed")
 
 
 class ZenohWire:
@@ -84,9 +99,15 @@ class ZenohWire:
         self.timeout = timeout
         self.client_id = client_id or f"zenoh-{uuid.uuid4().hex[:8]}"
         self._attachment = _dumps({"token": token, "client": self.client_id})
-        self.scene = scene or self._discover()
+        try:
+            self.scene = scene or self._discover()
+        except RemoteError:
+            self.session.close()
+            raise
         self._prefix = f"catchsim/{self.scene}"
         self._queriers: dict[str, Any] = {}
+        self._subscribers: list[Any] = []
+        self._closed = False
 
     def _discover(self) -> str:
         deadline_tries = max(1, int(self.timeout / 0.25))
@@ -100,26 +121,64 @@ class ZenohWire:
             threading.Event().wait(0.25)
         raise RemoteError("unavailable", "no catchsim server answered on zenoh")
 
-    def call(self, command: str, request: dict[str, Any]) -> dict[str, Any]:
-        querier = self._queriers.get(command)
-        if querier is None:
-            querier = self.session.declare_querier(
-                f"{self._prefix}/cmd/{command}", timeout=self.timeout
-            )
-            self._queriers[command] = querier
-        for reply in querier.get(payload=_dumps(request), attachment=self._attachment):
-            if reply.ok is not None:
-                return json.loads(reply.ok.payload.to_bytes())
-            raise RemoteError.from_body(reply.err.payload.to_bytes())
-        raise RemoteError("unavailable", f"no reply to '{command}' within {self.timeout} s")
+    def call(
+        self, command: str, request: dict[str, Any], timeout: float | None = None
+    ) -> dict[str, Any]:
+        """One query; ``timeout`` (s) overrides the wire's for this call."""
+        if self._closed:
+            raise RemoteError("unavailable", "the zenoh wire is closed")
+        key = f"{self._prefix}/cmd/{command}"
+        try:
+            if timeout is not None:
+                replies = self.session.get(
+                    key, payload=_dumps(request), attachment=self._attachment, timeout=timeout
+                )
+            else:
+                querier = self._queriers.get(command)
+                if querier is None:
+                    querier = self.session.declare_querier(key, timeout=self.timeout)
+                    self._queriers[command] = querier
+                replies = querier.get(payload=_dumps(request), attachment=self._attachment)
+            for reply in replies:
+                if reply.ok is not None:
+                    return json.loads(reply.ok.payload.to_bytes())
+                raise RemoteError.from_body(reply.err.payload.to_bytes())
+        except self._zenoh.ZError as exc:
+            raise RemoteError("unavailable", f"zenoh: {exc}") from exc
+        wait = self.timeout if timeout is None else timeout
+        raise RemoteError("unavailable", f"no reply to '{command}' within {wait} s")
 
     def subscribe(self, topic: str, callback: StateCallback) -> Callable[[], None]:
-        sub = self.session.declare_subscriber(
-            f"{self._prefix}/{topic}", lambda s: callback(json.loads(s.payload.to_bytes()))
-        )
-        return sub.undeclare
+        """Call ``callback(state)`` for each sample of ``catchsim/<scene>/<topic>``.
+
+        zenoh's own Python callbacks run on a non-daemon thread that keeps the interpreter
+        alive until the subscriber is undeclared, so a script that forgot to close would
+        never exit; the samples go through zenoh's channel to a daemon thread instead.
+        """
+        sub = self.session.declare_subscriber(f"{self._prefix}/{topic}")
+
+        def pump() -> None:
+            for sample in sub:  # ends when the subscriber is undeclared
+                _deliver(callback, sample.payload.to_bytes())
+
+        threading.Thread(target=pump, daemon=True, name=f"catchsim-{topic}").start()
+        self._subscribers.append(sub)
+
+        def unsubscribe() -> None:
+            if sub in self._subscribers:
+                self._subscribers.remove(sub)
+                sub.undeclare()
+
+        return unsubscribe
 
     def close(self) -> None:
+        """Undeclare the subscribers and queriers and close the session (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for sub in self._subscribers:
+            sub.undeclare()
+        self._subscribers.clear()
         for q in self._queriers.values():
             q.undeclare()
         self._queriers.clear()
@@ -157,11 +216,18 @@ class HttpWire:
         self.http = httpx.Client(
             base_url=self.url, headers=headers, timeout=timeout, trust_env=False
         )
+        self._sockets: list[Any] = []
         self.scene = self.call("info", {})["scene"]
 
-    def call(self, command: str, request: dict[str, Any]) -> dict[str, Any]:
+    def call(
+        self, command: str, request: dict[str, Any], timeout: float | None = None
+    ) -> dict[str, Any]:
+        """One POST; ``timeout`` (s) overrides the wire's for this call."""
+        if self.http.is_closed:
+            raise RemoteError("unavailable", "the HTTP wire is closed")
+        kwargs = {} if timeout is None else {"timeout": timeout}
         try:
-            r = self.http.post(f"/v1/{command}", content=_dumps(request))
+            r = self.http.post(f"/v1/{command}", content=_dumps(request), **kwargs)
         except self._httpx.TransportError as exc:
             raise RemoteError("unavailable", f"{self.url}: {exc}") from exc
         if r.status_code != 200:
@@ -184,7 +250,7 @@ class HttpWire:
                     holder.append(ws)
                     opened.set()
                     for message in ws:
-                        callback(json.loads(message))
+                        _deliver(callback, message)
             except Exception as exc:  # closing the socket ends the loop
                 holder.append(exc)
             finally:
@@ -195,10 +261,19 @@ class HttpWire:
         if not holder or isinstance(holder[0], Exception):
             raise RemoteError("unavailable", f"cannot open the state stream at {ws_url}")
 
+        ws = holder[0]
+        self._sockets.append(ws)
+
         def unsubscribe() -> None:
-            holder[0].close()
+            if ws in self._sockets:
+                self._sockets.remove(ws)
+            ws.close()
 
         return unsubscribe
 
     def close(self) -> None:
+        """Close the state streams and the connection (idempotent)."""
+        for ws in self._sockets:
+            ws.close()
+        self._sockets.clear()
         self.http.close()
