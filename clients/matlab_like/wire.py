@@ -153,7 +153,9 @@ class ZenohWire:
 
         zenoh's own Python callbacks run on a non-daemon thread that keeps the interpreter
         alive until the subscriber is undeclared, so a script that forgot to close would
-        never exit; the samples go through zenoh's channel to a daemon thread instead.
+        never exit; the samples go through zenoh's channel to a daemon thread instead. That
+        channel is a bounded FIFO: a callback slower than the step rate holds zenoh's
+        receiving thread back once it is full, so callbacks should only store the state.
         """
         sub = self.session.declare_subscriber(f"{self._prefix}/{topic}")
 
