@@ -1,4 +1,4 @@
-"""Time to export METHOD.md's training data: 1500 throws, ideal tracker, SNR 35-45 dB, 100 Hz.
+"""Time to export the method's training data: 1500 throws, ideal tracker, SNR 35-45 dB, 100 Hz.
 
 Usage: ``python benchmarks/dataset_export.py [--throws N] [--seed S] [--repeat R]``. Prints a
 table of the measured wall time (best of R runs, generation plus NPZ/JSON save) against the

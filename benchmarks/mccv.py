@@ -4,7 +4,7 @@
     python benchmarks/mccv.py --quick    # a small smoke run of every figure
 
 Data: ``catchsim_client.dataset.generate`` (1000 cross-validation throws, seed 1; 500 test
-throws, seed 2), METHOD.md's defaults. Prints one table, targets beside the figures.
+throws, seed 2), docs/method.md's defaults. Prints one table, targets beside the figures.
 """
 
 from __future__ import annotations

@@ -4,13 +4,15 @@
 
 Prints one line starting with ``catchsim-server ready`` when both transports serve, and
 exits non-zero with a one-line message on a bad scene or a busy port. The token may also
-come from the environment variable ``CATCHSIM_TOKEN``.
+come from the environment variable ``CATCHSIM_TOKEN``; serving beyond loopback without one
+prints a one-line warning to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import ipaddress
 import math
 import os
 import signal
@@ -133,6 +135,39 @@ def _bind(host: str, port: int) -> socket.socket:
     return sock
 
 
+def _is_loopback(host: str) -> bool:
+    """Whether ``host`` (an IP literal, possibly bracketed, or a name) is loopback only."""
+    host = host.strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # another host name: it may resolve to any interface
+
+
+def _zenoh_host(endpoint: str) -> str | None:
+    """Host of a zenoh locator ``proto/host:port[#config]``; None if it has no IP host."""
+    proto, sep, rest = endpoint.partition("/")
+    if not sep or proto not in ("tcp", "udp", "tls", "quic", "ws"):
+        return None  # unixsock-stream, serial, ...: not reachable over the network
+    host, sep, _ = rest.split("#", 1)[0].split("?", 1)[0].rpartition(":")
+    return host if sep else None
+
+
+def _exposed(args: argparse.Namespace, listen: Sequence[str]) -> list[str]:
+    """The addresses this run serves on that are not loopback only."""
+    exposed = []
+    if not args.no_http and not _is_loopback(args.http[0]):
+        exposed.append(f"http {args.http[0]}:{args.http[1]}")
+    if not args.no_zenoh:
+        for endpoint in listen:
+            host = _zenoh_host(endpoint)
+            if host is not None and not _is_loopback(host):
+                exposed.append(f"zenoh {endpoint}")
+    return exposed
+
+
 def _fail(message: str) -> int:
     print(f"catchsim-server: {message}", file=sys.stderr, flush=True)
     return 2
@@ -186,6 +221,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(f"cannot open zenoh on {', '.join(listen)}: {exc}")
         zenoh_desc = ",".join(listen)
 
+    # the default listen endpoint is loopback, so only explicit ones can expose the server
+    exposed = _exposed(args, args.listen or [])
+    if exposed and not args.token:
+        print(
+            f"catchsim-server: warning: serving {', '.join(exposed)} beyond loopback with no "
+            f"token: anyone who reaches it can drive the simulation (set --token or {TOKEN_ENV})",
+            file=sys.stderr,
+            flush=True,
+        )
     ready = f"catchsim-server ready scene={scene.id} zenoh={zenoh_desc}"
     if sock is None:
         ready += " http=off"

@@ -1,8 +1,8 @@
 """Measurement noise models for tracked 3-D points (pure numpy).
 
-* :func:`awgn`: METHOD.md's additive white Gaussian noise at a signal-to-noise ratio. The
+* :func:`awgn`: docs/method.md's additive white Gaussian noise at a signal-to-noise ratio. The
   SNR is taken per coordinate series against that series' measured power, ``mean(x**2)``
-  (METHOD's [open] default, the same as MATLAB's ``awgn(x, snr, 'measured')`` per column).
+  (the method's [open] default, the same as MATLAB's ``awgn(x, snr, 'measured')`` per column).
 * :func:`depth_noise`: a Kinect-like depth camera. Axial (depth) noise grows with the
   square of the depth, ``sigma_z = sigma0 + k z**2``, with ``k = 1.425e-3 1/m`` from
   Khoshelham & Elberink (2012, Sensors 12(2), 1437-1454: random depth error of ~1.4 mm at

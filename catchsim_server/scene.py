@@ -22,7 +22,7 @@ from catchsim_server.thrower import ThrowDistribution
 from catchsim_server.tracker_config import CameraConfig
 
 G_STANDARD = 9.810665
-"""Gravity of METHOD.md, m/s^2."""
+"""Gravity of docs/method.md, m/s^2."""
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
@@ -55,7 +55,7 @@ class PhysicsConfig(_Strict):
 
 
 class DragConfig(_Strict):
-    """Quadratic air drag F = -1/2 rho Cd A |v| v, off by default as in METHOD.md."""
+    """Quadratic air drag F = -1/2 rho Cd A |v| v, off by default as in docs/method.md."""
 
     enabled: bool = False
     drag_coefficient: float = Field(0.47, ge=0, le=2, description="Cd of a sphere, 1")

@@ -9,8 +9,8 @@ A throw has two phases on one clock, ``t = 0`` at the start of phase A:
 * phase B, ``t > T1``: the ball flies on the drag-free parabola until it reaches the floor
   (z = 0) at ``T1 + flight_time``, and rests at the landing point afterwards.
 
-Flight time is the time from release until the ball's centre reaches z = 0 (METHOD.md's
-phase B). Throws are sampled by rejection, see :func:`sample_throw`. Everything is
+Flight time is the time from release until the ball's centre reaches z = 0 (phase B of
+docs/method.md). Throws are sampled by rejection, see :func:`sample_throw`. Everything is
 pure numpy so clients and dataset tools use the same code as the server.
 """
 
@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 G = 9.810665
-"""Gravity, m/s^2 (METHOD.md)."""
+"""Gravity, m/s^2 (docs/method.md)."""
 
 FloatArray = NDArray[np.float64]
 

@@ -26,7 +26,7 @@ Noise (``camera.noise.model``), from :mod:`catchsim_server.noise`, after detecti
 
 * ``depth``: Kinect-like, axial ``sigma_z = sigma0 + k z^2`` and lateral
   ``sigma_xy = lateral_k z`` in the camera frame (:func:`~catchsim_server.noise.depth_noise_world`);
-* ``snr``: METHOD.md's AWGN at ``snr_db`` per coordinate series against that series' power;
+* ``snr``: docs/method.md's AWGN at ``snr_db`` per coordinate series against that series' power;
   online, the power is the running mean of the squared true coordinates of that object's
   samples so far (:func:`~catchsim_server.noise.snr_sigma`);
 * ``none``.

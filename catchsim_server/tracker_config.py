@@ -19,7 +19,7 @@ class NoiseConfig(BaseModel):
     """Measurement noise of the 3-D points the tracker reports.
 
     ``depth``: sigma_z = sigma0 + k z^2 along the optical axis (z in m) and lateral noise
-    sigma_xy = lateral_k z (~0.8 px at a 585 px focal length); ``snr``: METHOD.md's white
+    sigma_xy = lateral_k z (~0.8 px at a 585 px focal length); ``snr``: docs/method.md's white
     Gaussian noise at ``snr_db`` per coordinate series; ``none``: exact.
     """
 

@@ -7,7 +7,7 @@ continuous in position and velocity across the release, which the velocity fit r
 
 Noise (``mode``):
 
-* ``"snr"``: METHOD.md's AWGN at ``snr_db``, per coordinate series against its measured
+* ``"snr"``: the AWGN of docs/method.md at ``snr_db``, per coordinate series against its measured
   power; the hand's phase-A samples and the ball's flight samples are separate series.
 * ``"depth"``: Kinect-like depth-dependent noise for a camera at ``camera_position`` looking
   at ``camera_target`` (see :mod:`catchsim_server.noise`).
@@ -16,7 +16,7 @@ Noise (``mode``):
 Velocities (``velocity``):
 
 * ``"noisy_truth"`` (default for ``snr`` and ``none``): the true velocity with the same SNR
-  noise applied to the velocity series. This is METHOD's training data, where the sensor
+  noise applied to the velocity series. This is the method's training data, where the sensor
   reports the ball state {pos, vel} with AWGN on each.
 * ``"fit"`` (default for ``depth``): slope of a causal least-squares line through the last
   ``window`` noisy positions of the seen track (fewer at the start; NaN at the first sample).

@@ -1,4 +1,4 @@
-# The dissertation's kinematic study arm (METHOD.md section 3) as a server scene: a spatial
+# The dissertation's kinematic study arm (docs/method.md section 3) as a server scene: a spatial
 # 3R arm on a 0.8 m post (shoulder at 1.1 m) facing a thrower 3 to 4 m away on +x.
 # Joint names q1..q3 follow catchsim_client.control.arm3r; home is the best-manipulability
 # posture (0, 35.26 deg, -70.53 deg). The aim sphere sits in front of and above the
@@ -14,7 +14,7 @@ physics:
 ball:
   radius: 0.035
   mass: 0.057
-  # METHOD.md treats ball and hand as points: the ball passes through the links, and the
+  # The method treats ball and hand as points: the ball passes through the links, and the
   # catch rule alone decides (otherwise the forearm knocks away balls the hand would catch)
   collide_with_robot: false
 robot:

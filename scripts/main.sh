@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Quick start, command 1: set up, then run the headline experiment (quick version):
-# 1. the dissertation's anticipation study (METHOD.md chapter 3, kinematic 3R arm, no
+# 1. the dissertation's anticipation study (docs/method.md sections 2-3, kinematic 3R arm, no
 #    server), printing the success table of the classical, anticipation and oracle methods;
 # 2. the same study closed over the wire: an embedded catch_3r scene server (started on
 #    free loopback ports and stopped afterwards) throws, tracks and judges the catches.

@@ -13,6 +13,7 @@ from catchsim_client.embedded import EmbeddedServer
 
 REMOTE_ZENOH = "CATCHSIM_SERVER_ZENOH"
 REMOTE_HTTP = "CATCHSIM_SERVER_HTTP"
+REMOTE_TOKEN = "CATCHSIM_SERVER_TOKEN"
 
 
 @pytest.fixture(scope="session")
@@ -20,11 +21,14 @@ def server() -> Iterator[EmbeddedServer | SimpleNamespace]:
     """One catch_6dof server (seed 3) for the session; tests reset it as they need.
 
     With ``CATCHSIM_SERVER_ZENOH`` and ``CATCHSIM_SERVER_HTTP`` set (the compose run in
-    docker/), the tests talk to that server instead of starting one.
+    docker/), the tests talk to that server instead of starting one, presenting
+    ``CATCHSIM_SERVER_TOKEN`` if set; ``server.token`` is what every call must present.
     """
     if os.environ.get(REMOTE_ZENOH) and os.environ.get(REMOTE_HTTP):
         yield SimpleNamespace(
-            zenoh_endpoint=os.environ[REMOTE_ZENOH], http_url=os.environ[REMOTE_HTTP]
+            zenoh_endpoint=os.environ[REMOTE_ZENOH],
+            http_url=os.environ[REMOTE_HTTP],
+            token=os.environ.get(REMOTE_TOKEN) or None,
         )
         return
     with EmbeddedServer("catch_6dof", seed=3) as srv:
@@ -32,14 +36,20 @@ def server() -> Iterator[EmbeddedServer | SimpleNamespace]:
 
 
 @pytest.fixture(scope="session")
+def auth(server: EmbeddedServer | SimpleNamespace) -> dict[str, str]:
+    """HTTP headers that present the server's token, for tests that call it with httpx."""
+    return {"authorization": f"Bearer {server.token}"} if server.token else {}
+
+
+@pytest.fixture(scope="session")
 def zclient(server: EmbeddedServer) -> Iterator[Client]:
-    with Client.zenoh([server.zenoh_endpoint], client_id="tester") as c:
+    with Client.zenoh([server.zenoh_endpoint], client_id="tester", token=server.token) as c:
         yield c
 
 
 @pytest.fixture(scope="session")
 def hclient(server: EmbeddedServer) -> Iterator[Client]:
-    with Client.http(server.http_url, client_id="tester") as c:
+    with Client.http(server.http_url, client_id="tester", token=server.token) as c:
         yield c
 
 

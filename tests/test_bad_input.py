@@ -238,26 +238,31 @@ def test_no_nan_reaches_the_simulation(prepared: Client) -> None:
     assert all(v == v for v in state["positions"] + state["velocities"])
 
 
-def test_http_errors_use_4xx_with_the_body(server) -> None:
-    r = httpx.post(f"{server.http_url}/v1/get_object_pose", json={"handle": 9999}, trust_env=False)
+def test_http_errors_use_4xx_with_the_body(server, auth) -> None:
+    r = httpx.post(
+        f"{server.http_url}/v1/get_object_pose",
+        json={"handle": 9999},
+        headers=auth,
+        trust_env=False,
+    )
     assert r.status_code == 404
     assert r.json() == {
         "error": {"code": "not_found", "message": "no object with handle 9999", "field": "handle"}
     }
 
 
-def test_http_unknown_command_and_wrong_method_get_the_error_body(server, zclient) -> None:
+def test_http_unknown_command_and_wrong_method_get_the_error_body(server, zclient, auth) -> None:
     url = server.http_url
-    r = httpx.post(f"{url}/v1/no_such_command", json={}, trust_env=False)
+    r = httpx.post(f"{url}/v1/no_such_command", json={}, headers=auth, trust_env=False)
     assert r.status_code == 404
     assert r.json() == raw_call(zclient, "no_such_command", b"{}")[1]  # zenoh's, field and all
     assert r.json()["error"]["field"] == "command"
     assert "no_such_command" in r.json()["error"]["message"]
-    before = httpx.get(f"{url}/v1/info", trust_env=False).json()
-    r = httpx.get(f"{url}/v1/get_object_pose", trust_env=False)
+    before = httpx.get(f"{url}/v1/info", headers=auth, trust_env=False).json()
+    r = httpx.get(f"{url}/v1/get_object_pose", headers=auth, trust_env=False)
     assert r.status_code == 405 and r.headers["allow"] == "POST"
     assert r.json()["error"]["code"] == "invalid_argument"
-    r = httpx.put(f"{url}/v1/info", json={}, trust_env=False)
+    r = httpx.put(f"{url}/v1/info", json={}, headers=auth, trust_env=False)
     assert r.status_code == 405 and r.headers["allow"] == "POST, GET"
-    after = httpx.get(f"{url}/v1/info", trust_env=False).json()
+    after = httpx.get(f"{url}/v1/info", headers=auth, trust_env=False).json()
     assert (after["step"], after["state"]) == (before["step"], before["state"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -154,3 +155,52 @@ def test_server_stops_on_a_signal(transports: str, sig: signal.Signals) -> None:
     finally:
         proc.kill()
         proc.wait()
+
+
+def _stderr_of_a_ready_server(*args: str) -> str:
+    """Start the server, wait for its ready line, stop it and return what it wrote to stderr."""
+    env = {k: v for k, v in os.environ.items() if k != "CATCHSIM_TOKEN"}
+    proc = subprocess.Popen(
+        [*CLI, "--camera", "off", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        while not (line := proc.stdout.readline()).startswith("catchsim-server ready"):
+            assert line, f"server exited before it was ready: {proc.stderr.read()}"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15) == 0
+        return proc.stderr.read()
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.parametrize(
+    ("where", "token", "warned"),
+    [
+        ("http", None, "http 0.0.0.0:"),
+        ("zenoh", None, "zenoh tcp/0.0.0.0:"),
+        ("zenoh", "secret", None),
+        ("loopback", None, None),
+    ],
+)
+def test_serving_beyond_loopback_without_a_token_warns(
+    where: str, token: str | None, warned: str | None
+) -> None:
+    port = free_port()
+    args = {
+        "http": ["--no-zenoh", "--http", f"0.0.0.0:{port}"],
+        "zenoh": ["--no-http", "--listen", f"tcp/0.0.0.0:{port}"],
+        "loopback": ["--http", f"127.0.0.1:{port}", "--listen", f"tcp/127.0.0.1:{free_port()}"],
+    }[where]
+    stderr = _stderr_of_a_ready_server(*args, *(["--token", token] if token else []))
+    warnings = [line for line in stderr.splitlines() if "warning" in line]
+    if warned is None:
+        assert warnings == []
+    else:
+        assert len(warnings) == 1, stderr
+        assert warnings[0].startswith("catchsim-server: warning:")
+        assert warned in warnings[0] and "no token" in warnings[0]

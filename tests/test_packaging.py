@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import yaml
 
 from catchsim_server.apidoc import command_table, reference
-from catchsim_server.cli import build_parser
+from catchsim_server.cli import TOKEN_ENV, build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -18,35 +19,121 @@ def _dockerfile(name: str) -> str:
     return (ROOT / "docker" / name).read_text()
 
 
+def _compose() -> dict:
+    return yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
+
+
+def _env_defaults(dockerfile: str) -> dict[str, str]:
+    """``ENV`` values of a Dockerfile (``KEY=VALUE`` pairs, continuation lines joined)."""
+    text = dockerfile.replace("\\\n", " ")
+    pairs = " ".join(re.findall(r"^ENV (.+)$", text, re.M))
+    return dict(item.split("=", 1) for item in shlex.split(pairs))
+
+
+def _server_argv(environment: dict[str, str], command: list[str]) -> list[str]:
+    """The arguments the server image's entrypoint hands catchsim-server, as sh would."""
+    entrypoint = json.loads(
+        re.search(r"^ENTRYPOINT (\[.*\])$", _dockerfile("server.Dockerfile"), re.M)[1]
+    )
+    assert entrypoint[:2] == ["/bin/sh", "-c"] and entrypoint[3] == "catchsim-server"
+    script = re.sub(r"\$\{(\w+)\}", lambda m: environment[m[1]], entrypoint[2])
+    words = shlex.split(script)
+    assert words[:2] == ["exec", "catchsim-server"] and words[-1] == "$@"
+    return words[2:-1] + command
+
+
 def test_compose_file_is_consistent() -> None:
-    compose = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
+    compose = _compose()
     services = compose["services"]
     assert set(services) == {"server", "tests"}
     for svc in services.values():
         context = (ROOT / "docker" / svc["build"]["context"]).resolve()
         assert context == ROOT
         assert (context / svc["build"]["dockerfile"]).is_file()
-    build_parser().parse_args(services["server"]["command"])
+    server_env = {
+        **_env_defaults(_dockerfile("server.Dockerfile")),
+        **services["server"]["environment"],
+    }
+    args = build_parser().parse_args(_server_argv(server_env, services["server"]["command"]))
     env = services["tests"]["environment"]
     conftest = (ROOT / "tests" / "conftest.py").read_text()
     for key in env:
         assert key in conftest
-    assert env["CATCHSIM_SERVER_ZENOH"].startswith("tcp/server:")
+    assert env["CATCHSIM_SERVER_ZENOH"] == f"tcp/server:{server_env['CATCHSIM_ZENOH_PORT']}"
+    assert args.listen == [f"tcp/0.0.0.0:{server_env['CATCHSIM_ZENOH_PORT']}"]
+    assert env["CATCHSIM_SERVER_HTTP"] == f"http://server:{args.http[1]}"
     assert services["tests"]["depends_on"]["server"]["condition"] == "service_healthy"
 
 
-def test_dockerfiles_use_the_supported_base_and_existing_sources() -> None:
+def test_compose_publishes_on_loopback_and_requires_the_token() -> None:
+    services = _compose()["services"]
+    ports = services["server"]["ports"]
+    assert sorted(ports) == ["127.0.0.1:7447:7447", "127.0.0.1:8000:8000"]
+    assert "ports" not in services["tests"]
+    # the server reads CATCHSIM_TOKEN; compose refuses to start without it, and the tests
+    # present the same value
+    required = re.compile(r"^\$\{CATCHSIM_TOKEN:\?.+\}$")
+    assert required.match(services["server"]["environment"]["CATCHSIM_TOKEN"])
+    assert required.match(services["tests"]["environment"]["CATCHSIM_SERVER_TOKEN"])
+    assert TOKEN_ENV == "CATCHSIM_TOKEN"
+
+
+def test_health_check_probes_the_configured_port() -> None:
+    server = _dockerfile("server.Dockerfile")
+    joined = server.replace("\\\n", " ")
+    check = json.loads(re.search(r"^HEALTHCHECK .*?CMD (\[.*\])$", joined, re.M)[1])
+    assert check[:2] == ["python", "-c"]
+    assert "8000" not in check[2] and "os.environ['CATCHSIM_HTTP_PORT']" in check[2]
+    assert "/health" in check[2]
+    # the probe and the entrypoint read the same variable, so any port serves and is probed
+    for port in ("8000", "9123"):
+        environment = {"CATCHSIM_HTTP_PORT": port, "CATCHSIM_ZENOH_PORT": "7447"}
+        args = build_parser().parse_args(_server_argv(environment, ["--scene", "catch_6dof"]))
+        assert args.http == ("0.0.0.0", int(port))
+    assert _env_defaults(server)["CATCHSIM_HTTP_PORT"] == "8000"
+
+
+def test_dockerfiles_use_a_pinned_base_and_existing_sources() -> None:
     for name in ("server.Dockerfile", "tests.Dockerfile"):
         text = _dockerfile(name)
-        assert re.search(r"^FROM python:3\.11-slim$", text, re.M), name
+        assert re.search(
+            r"^FROM python:3\.11\.\d+-slim-bookworm(@sha256:[0-9a-f]{64})?$", text, re.M
+        ), name
         for line in re.findall(r"^COPY (.+)$", text, re.M):
             *sources, _ = line.split()
             for src in sources:
                 assert (ROOT / src).exists(), f"{name}: COPY {src} does not exist"
+        installs = re.findall(r"pip install ([^;&\n]+)", text)
+        assert installs, name
+        for install in installs:
+            assert "-c constraints.txt" in install, f"{name}: pip install {install}"
     server = _dockerfile("server.Dockerfile")
     cmd = re.search(r"^CMD (\[.*\])$", server, re.M).group(1)
-    build_parser().parse_args(yaml.safe_load(cmd))
-    assert "HEALTHCHECK" in server and "/health" in server
+    build_parser().parse_args(_server_argv(_env_defaults(server), json.loads(cmd)))
+
+
+def test_tests_image_takes_the_cpu_torch_by_default() -> None:
+    text = _dockerfile("tests.Dockerfile")
+    assert re.search(r"^ARG TORCH_INDEX_URL=https://download\.pytorch\.org/whl/cpu$", text, re.M)
+    assert '--index-url "$TORCH_INDEX_URL" torch' in text
+    assert "torch==2.13.0" in (ROOT / "constraints.txt").read_text()
+    assert "args" not in _compose()["services"]["tests"]["build"]  # the default applies
+
+
+def test_dockerignore_keeps_the_context_small() -> None:
+    # compose builds with the repository root as context, so the file must sit there
+    patterns = {
+        line.strip()
+        for line in (ROOT / ".dockerignore").read_text().splitlines()
+        if line.strip() and not line.startswith("#")
+    }
+    for heavy in (".venv", "results", ".git", "**/__pycache__", ".pytest_cache", ".ruff_cache"):
+        assert heavy in patterns, heavy
+    copied = set()
+    for name in ("server.Dockerfile", "tests.Dockerfile"):
+        for line in re.findall(r"^COPY (.+)$", _dockerfile(name), re.M):
+            copied.update(line.split()[:-1])
+    assert not copied & patterns, copied & patterns
 
 
 def test_install_path_pins_torch() -> None:

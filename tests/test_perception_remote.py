@@ -78,7 +78,7 @@ def test_camera_image_over_both_transports(client: Client) -> None:
 def test_simx_vision_sensor_reads(server, zclient, hclient) -> None:
     for c in (zclient, hclient):
         c.call("release_control")
-    cid = vrep.simxStart(server.zenoh_endpoint, 0, True, True, 5000, 5)
+    cid = vrep.simxStart(server.zenoh_endpoint, 0, True, True, 5000, 5, token=server.token)
     try:
         rc, cam = vrep.simxGetObjectHandle(cid, "depth_camera", vrep.simx_opmode_blocking)
         assert rc == 0

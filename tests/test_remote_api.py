@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+
 import pytest
 
 from catchsim_client import remote_api as vrep
@@ -13,9 +15,11 @@ def cid(request: pytest.FixtureRequest, server, zclient, hclient):
     for c in (zclient, hclient):
         c.call("release_control")
     if request.param == "zenoh":
-        client_id = vrep.simxStart(server.zenoh_endpoint, 0, True, True, 5000, 5)
+        client_id = vrep.simxStart(
+            server.zenoh_endpoint, 0, True, True, 5000, 5, token=server.token
+        )
     else:
-        client_id = vrep.simxStart(server.http_url, 0, True, True, 5000, 5)
+        client_id = vrep.simxStart(server.http_url, 0, True, True, 5000, 5, token=server.token)
     assert client_id != -1
     yield client_id
     vrep.simxStopSimulation(client_id, vrep.simx_opmode_blocking)
@@ -78,9 +82,19 @@ def test_unreachable_server_gives_minus_one() -> None:
     assert vrep.simxStart(f"http://127.0.0.1:{free_port()}", 0, True, True, 500, 5) == -1
 
 
-def test_demo_catches_over_the_remote_api(server, zclient, hclient, capsys) -> None:
+def test_demo_catches_over_the_remote_api(server, zclient, hclient, capsys, tmp_path) -> None:
     for c in (zclient, hclient):
         c.call("release_control")
-    assert catchsim_main(["demo", "--connect", server.zenoh_endpoint]) == 0
+    out_dir = tmp_path / "demo"
+    token = ["--token", server.token] if server.token else []
+    argv = ["demo", "--connect", server.zenoh_endpoint, "--out", str(out_dir), *token]
+    assert catchsim_main(argv) == 0
     out = capsys.readouterr().out
     assert "outcome: caught" in out
+    with (out_dir / "steps.csv").open() as f:
+        steps = list(csv.DictReader(f))
+    times = [float(row["time_s"]) for row in steps]
+    assert len(steps) > 10 and times == sorted(times) and len(set(times)) == len(times)
+    assert steps[-1]["events"].startswith("catch at")
+    assert "outcome: caught" in (out_dir / "summary.md").read_text()
+    assert (out_dir / "demo.png").read_bytes().startswith(b"\x89PNG")

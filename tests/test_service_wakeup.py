@@ -39,7 +39,7 @@ def test_calls_across_transports_and_idle_gaps_are_all_served(busy_poll: str) ->
 
 
 def test_the_wake_up_key_is_not_a_command(server: EmbeddedServer) -> None:
-    with Client.zenoh([server.zenoh_endpoint], client_id="prober") as z:
+    with Client.zenoh([server.zenoh_endpoint], client_id="prober", token=server.token) as z:
         with pytest.raises(RemoteError) as err:
             z.call("_wake")
     assert err.value.code == "not_found"
@@ -48,8 +48,8 @@ def test_the_wake_up_key_is_not_a_command(server: EmbeddedServer) -> None:
 def test_http_reads_while_another_client_steps_over_zenoh(server: EmbeddedServer) -> None:
     """Both transports at once: every zenoh step and every HTTP read is served, in order."""
     with (
-        Client.zenoh([server.zenoh_endpoint], client_id="stepper") as z,
-        Client.http(server.http_url, client_id="reader") as h,
+        Client.zenoh([server.zenoh_endpoint], client_id="stepper", token=server.token) as z,
+        Client.http(server.http_url, client_id="reader", token=server.token) as h,
     ):
         z.reset(seed=3)
         z.start()

@@ -32,7 +32,7 @@ def test_same_seed_and_commands_give_identical_observations(zclient, hclient) ->
     assert a[-1]["position"][0] < 3.2 - 1.0  # the ball really flew
 
 
-def test_every_command_is_served_on_both_transports(server, zclient) -> None:
+def test_every_command_is_served_on_both_transports(server, zclient, auth) -> None:
     names = sorted(load_builtin_commands())
     assert httpx.get(f"{server.http_url}/docs", trust_env=False).status_code == 200
     assert httpx.get(f"{server.http_url}/health", trust_env=False).json()["status"] == "ok"
@@ -54,7 +54,9 @@ def test_every_command_is_served_on_both_transports(server, zclient) -> None:
         # an unknown field must be refused the same way everywhere: proves the route exists
         with pytest.raises(Exception) as z_err:
             zclient.call(name, bogus_field=1)
-        r = httpx.post(f"{server.http_url}/v1/{name}", json={"bogus_field": 1}, trust_env=False)
+        r = httpx.post(
+            f"{server.http_url}/v1/{name}", json={"bogus_field": 1}, headers=auth, trust_env=False
+        )
         assert r.status_code == 400
         assert r.json()["error"]["code"] == z_err.value.code == "invalid_argument"
         assert r.json()["error"]["field"] == z_err.value.field

@@ -41,10 +41,11 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         p.set_defaults(_module=module)
         if chosen == [name]:
             _module_arguments(module, p)
-    exp = sub.add_parser("experiment", help="run one study of METHOD.md")
+    exp_help = "run one study of the method (docs/method.md)"
+    exp = sub.add_parser("experiment", help=exp_help, description=exp_help)
     exp_sub = exp.add_subparsers(dest="experiment", required=True)
-    for name, module in EXPERIMENTS.items():
-        p = exp_sub.add_parser(name, help=f"the {name} study")
+    for name, (module, measures) in EXPERIMENTS.items():
+        p = exp_sub.add_parser(name, help=measures, description=measures)
         _add_common(p, f"results/{name}")
         p.set_defaults(_module=module)
         if chosen == ["experiment", name]:

@@ -5,9 +5,9 @@ The throws come from :mod:`catchsim_server.thrower` and the samples from
 seed s is ``throw_from_seed(throw_seed(s, i), dist)``; its noise (and SNR draw) comes from
 ``default_rng(SeedSequence((throw_seed(s, i), 1)))``, so every throw is reproducible alone.
 
-``generate`` with the defaults is METHOD.md's training data: ideal tracker at 100 Hz, AWGN
-with a per-throw SNR drawn uniformly from 35 to 45 dB, position and velocity of the ball
-(in the hand) during phase A.
+``generate`` with the defaults is the method's training data (docs/method.md): ideal
+tracker at 100 Hz, AWGN with a per-throw SNR drawn uniformly from 35 to 45 dB, position and
+velocity of the ball (in the hand) during phase A.
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def generate(
 
 
 def anticipation_arrays(ds: ThrowDataset, L: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """METHOD.md's anticipation inputs and targets.
+    """The anticipation inputs and targets of docs/method.md section 2.
 
     Parameters
     ----------

@@ -3,12 +3,19 @@
 Drives the server only through the remote-API functions, the way a dissertation MATLAB
 script drove V-REP: handles, synchronous mode, a trigger per 10 ms step, joint targets,
 streamed reads. Without ``--connect`` it starts its own server on free loopback ports.
+
+Writes to ``--out``: ``steps.csv`` (one row per 10 ms step: time, ball position, joint 1,
+events), ``demo.png`` (ball height and joint 1 against time) and ``summary.md`` (launch and
+outcome).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -21,6 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--connect",
         metavar="ENDPOINT",
         help="zenoh endpoint of a running server (default: start one)",
+    )
+    parser.add_argument(
+        "--token",
+        default=os.environ.get("CATCHSIM_TOKEN"),
+        help="token of the running server (default: $CATCHSIM_TOKEN)",
     )
     parser.add_argument("--scene", default="catch_6dof", help="scene for the embedded server")
     parser.add_argument("--flight-time", type=float, default=0.8, help="s (default: 0.8)")
@@ -52,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _demo(endpoint: str, args: argparse.Namespace) -> int:
-    cid = vrep.simxStart(endpoint, 0, True, True, 5000, 5)
+    cid = vrep.simxStart(endpoint, 0, True, True, 5000, 5, token=args.token)
     if cid == -1:
         print(f"no catchsim server answered at {endpoint}")
         return 1
@@ -83,6 +95,7 @@ def _demo(endpoint: str, args: argparse.Namespace) -> int:
         vrep.simxGetObjectPosition(cid, ball, -1, vrep.simx_opmode_streaming)
         print(f"{'t (s)':>6} {'ball x':>7} {'ball y':>7} {'ball z':>7} {'joint1':>7}  events")
         outcome = "in flight"
+        rows: list[tuple[float, float, float, float, float, str]] = []
         for k in range(int(args.flight_time / 0.01) + 40):
             vrep.simxSetJointTargetPosition(cid, joint1, q1 + heading, vrep.simx_opmode_oneshot)
             vrep.simxSynchronousTrigger(cid)
@@ -92,13 +105,60 @@ def _demo(endpoint: str, args: argparse.Namespace) -> int:
             events = ", ".join(
                 f"{e['type']} at {e['distance'] * 100:.1f} cm" for e in obs["events"]
             )
+            rows.append((obs["time"], p[0], p[1], p[2], q, events))
             if k % 5 == 0 or events:
                 print(f"{obs['time']:6.2f} {p[0]:7.3f} {p[1]:7.3f} {p[2]:7.3f} {q:7.3f}  {events}")
             if any(e["type"] in ("catch", "floor") for e in obs["events"]):
                 outcome = next(e["type"] for e in obs["events"] if e["type"] in ("catch", "floor"))
                 break
         print(f"outcome: {'caught' if outcome == 'catch' else outcome}")
+        written = _write_outputs(Path(args.out), rows, start, v0, target, outcome)
+        print(f"wrote {', '.join(str(path) for path in written)}")
         vrep.simxStopSimulation(cid, blocking)
         return 0
     finally:
         vrep.simxFinish(cid)
+
+
+def _write_outputs(
+    out: Path,
+    rows: list[tuple[float, float, float, float, float, str]],
+    start: np.ndarray,
+    v0: np.ndarray,
+    target: np.ndarray,
+    outcome: str,
+) -> list[Path]:
+    """Write the step log, a plot and a summary to ``out``.
+
+    ``rows`` holds per step: time (s), ball x, y, z (m), joint 1 (rad), events (text);
+    ``start``, ``target`` (m) and ``v0`` (m/s) are the launch, shape (3,) each.
+    """
+    from matplotlib.figure import Figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    steps = out / "steps.csv"
+    with steps.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time_s", "ball_x_m", "ball_y_m", "ball_z_m", "joint1_rad", "events"])
+        writer.writerows(rows)
+    t, _, _, z, q, _ = zip(*rows, strict=True)
+    fig = Figure(figsize=(6.0, 3.6))
+    ax = fig.subplots()
+    ax.plot(t, z, label="ball z (m)")
+    ax.plot(t, q, label="joint 1 (rad)")
+    ax.set_xlabel("time (s)")
+    ax.legend()
+    fig.tight_layout()
+    plot = out / "demo.png"
+    fig.savefig(plot, dpi=100)
+    summary = out / "summary.md"
+    summary.write_text(
+        "# catchsim demo\n\n"
+        f"- launch: from {start.round(3).tolist()} m at {v0.round(3).tolist()} m/s "
+        f"({np.linalg.norm(v0):.2f} m/s) toward {target.round(3).tolist()} m\n"
+        f"- steps: {len(rows)} of 10 ms, last at {rows[-1][0]:.2f} s\n"
+        f"- outcome: {'caught' if outcome == 'catch' else outcome}"
+        + (f" ({rows[-1][5]})" if rows[-1][5] else "")
+        + "\n"
+    )
+    return [steps, plot, summary]

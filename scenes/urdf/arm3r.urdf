@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Spatial 3R (anthropomorphic) arm of METHOD.md section 3: l1 = l2 = l3 = 0.3 m.
+<!-- Spatial 3R (anthropomorphic) arm of docs/method.md section 3: l1 = l2 = l3 = 0.3 m.
      Joint 1 turns about +z; joints 2 and 3 about -y of link 1 (positive angles lift).
      q1 = 0 points the arm's plane at +x; q = 0 stretches the arm horizontally.
      Limits: |q1| <= 105 deg, 0 <= q2 <= 150 deg, |q3| <= 180 deg; 3 rad/s per joint.

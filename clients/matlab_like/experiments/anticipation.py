@@ -36,7 +36,7 @@ DISSERTATION = {
     "two": {"layout": "9 (pos), 7 (vel)", "position_error": 2.44e-2, "velocity_error": 0.471},
     "four": {"layout": "-", "position_error": np.nan, "velocity_error": np.nan},
 }
-"""Chapter 3's test errors (its own synthetic data), from METHOD.md section 2."""
+"""Chapter 3's test errors (its own synthetic data), from docs/method.md section 2."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

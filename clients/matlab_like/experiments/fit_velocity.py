@@ -1,6 +1,6 @@
 """Training data whose phase-A velocities are the server tracker's 5-sample line fit.
 
-The datasets of :func:`~catchsim_client.dataset.generate` report METHOD's sensor state:
+The datasets of :func:`~catchsim_client.dataset.generate` report the method's sensor state:
 the true velocity plus 40 dB-class noise (a few cm/s). The server's tracker measures
 positions only and fits a least-squares line through the last 5 of them, which at 40 dB
 and 100 Hz has about 1 m/s of noise on x and lags by 2 samples. A network trained on the

@@ -155,7 +155,8 @@ def render(source: Path, out: Path) -> str:
         "```",
         "",
         "(add `--quick` to each study for a smoke run). Tables are copies of the CSV/Markdown "
-        "files each study writes; the dissertation's numbers are those of METHOD.md.",
+        "files each study writes; the dissertation's numbers are those of "
+        "[method.md](method.md).",
         "",
     ]
     if head.is_dir():

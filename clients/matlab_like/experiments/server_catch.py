@@ -2,7 +2,7 @@
 
 The counterpart of ``catchsim experiment anticipation`` (kinematic, no server) on the
 served ``catch_3r`` scene (PyBullet, velocity-controlled joint motors, the scene's ideal
-tracker at 100 Hz with METHOD's 40 dB AWGN). Each throw runs through
+tracker at 100 Hz with the method's 40 dB AWGN). Each throw runs through
 :func:`~catchsim_client.experiments.server_trial.run_server_trial` over zenoh in
 synchronous mode; success is the server's ``catch`` event before ``floor``.
 

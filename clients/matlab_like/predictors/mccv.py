@@ -1,4 +1,4 @@
-"""Monte Carlo cross-validation of the anticipation networks (METHOD.md section 2).
+"""Monte Carlo cross-validation of the anticipation networks (docs/method.md section 2).
 
 For each archetype sub-network and each layout (hidden neurons), K folds split the
 cross-validation throws 75/25 into training and validation at random; every fold trains
