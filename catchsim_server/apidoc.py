@@ -7,8 +7,10 @@ A test regenerates it and compares, so the page cannot drift from the code.
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
+from catchsim_server.api_examples import EXAMPLES
 from catchsim_server.registry import REGISTRY, load_builtin_commands
 
 
@@ -68,13 +70,23 @@ def reference() -> str:
         "are SI (m, s, rad, m/s, rad/s), frames are world, quaternions are (x, y, z, w).",
         "Commands marked *control* need the control lease (taken implicitly by the first",
         "such command of a client, renewed by each, lapsing after `--lease-timeout` s).",
+        "Integer fields take any JSON number with a zero fractional part (`287` or `287.0`,",
+        'as in JSON Schema) and refuse others (`287.5`, `true`, `"287"`).',
+        "",
+        "HTTP: commands that change nothing (marked *GET* below) are also served by",
+        "`GET /v1/<command>` without a body or query string; every other command refuses",
+        "GET with 405 and `Allow: POST` and changes nothing, since browsers, prefetchers and",
+        "crawlers send GET freely. With `--token`, every command needs",
+        "`Authorization: Bearer <token>` (the OpenAPI document then declares an HTTP bearer",
+        "security scheme). `/openapi.json` carries request, response and error examples of",
+        "every command; `/docs` (Swagger UI) and `/redoc` are served from local files.",
         "",
         'Errors: `{"error": {"code", "message", "field"}}` with codes `invalid_argument`',
         "(HTTP 400), `unauthenticated` (401), `permission_denied` (403), `not_found` (404),",
         "`failed_precondition` (409), `internal` (500); on zenoh, an error reply with the",
         "same body. A refused command changes nothing. On HTTP, an unknown command is",
-        "`not_found` (404) and a method other than POST (or GET, for commands without",
-        "required fields) is `invalid_argument` with status 405 and an `Allow` header.",
+        "`not_found` (404) and a method the command does not take is `invalid_argument`",
+        "with status 405 and an `Allow` header.",
         "",
         command_table(),
         "",
@@ -98,13 +110,12 @@ def reference() -> str:
         "",
     ]
     for cmd in REGISTRY.values():
-        out += [
-            f"## `{cmd.name}`",
-            "",
-            cmd.summary + (" *(control)*" if cmd.control else ""),
-            "",
-            "Request:",
-        ]
+        marks = " *(control)*" if cmd.control else " *(GET)*" if cmd.get else ""
+        example = json.dumps(next(iter(EXAMPLES[cmd.name].requests.values())))
+        out += [f"## `{cmd.name}`", "", cmd.summary + marks, ""]
+        if cmd.description:
+            out += [cmd.description, ""]
+        out += [f"Example: `{example}`", "", "Request:"]
         out += [f"- {row}" for row in _fields(cmd.request)] or ["- (no fields)"]
         out += ["", "Response:"]
         out += [f"- {row}" for row in _fields(cmd.response)] or ["- (no fields)"]

@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
 from catchsim_server.errors import CommandError
-from catchsim_server.registry import Request, Response, command
+from catchsim_server.registry import Integral, Request, Response, command
 
 if TYPE_CHECKING:
     from catchsim_server.service import Service
@@ -30,7 +30,9 @@ MAX_STEPS = 10_000
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
-Handle = Annotated[int, Field(ge=0, description="object handle from info/get_object_handle")]
+Handle = Annotated[
+    int, Field(ge=0, description="object handle from info/get_object_handle"), Integral
+]
 SignalName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:/-]{1,64}$")]
 SignalValue = int | float | Annotated[str, Field(max_length=4096)]
 MAX_SIGNALS = 1024
@@ -201,7 +203,7 @@ def pause(s: Service, req: Empty) -> Status:
 
 
 class ResetRequest(Request):
-    seed: Annotated[int, Field(ge=0, lt=2**63)] | None = Field(
+    seed: Annotated[int, Field(ge=0, lt=2**63), Integral] | None = Field(
         None, description="new seed of throws and noise; the current one if omitted"
     )
 
@@ -272,7 +274,9 @@ def _apply_targets(s: Service, t: JointTargets, slots: list[int], values: np.nda
 
 
 class StepRequest(Request):
-    n: Annotated[int, Field(ge=1, le=MAX_STEPS)] = Field(1, description="control steps to run")
+    n: Annotated[int, Field(ge=1, le=MAX_STEPS), Integral] = Field(
+        1, description="control steps to run"
+    )
     joint_targets: JointTargets | None = Field(None, description="applied before stepping")
 
 
@@ -471,7 +475,7 @@ def acquire_control(s: Service, req: Empty) -> LeaseResponse:
     return _lease(s)
 
 
-@command("release_control", Empty, LeaseResponse)
+@command("release_control", Empty, LeaseResponse, safe=False)
 def release_control(s: Service, req: Empty) -> LeaseResponse:
     """Give the control lease up (if this client holds it)."""
     s.lease.release(s.caller)

@@ -19,7 +19,7 @@ from pydantic import BaseModel, Field
 
 from catchsim_server.commands import MAX_COORD, MAX_SPEED, Empty, Vec3, _bounded
 from catchsim_server.errors import CommandError
-from catchsim_server.registry import Request, Response, command
+from catchsim_server.registry import Integral, Request, Response, command
 from catchsim_server.thrower import ReleaseState, Throw, throw_from_release, throw_from_seed
 
 if TYPE_CHECKING:
@@ -36,7 +36,7 @@ class Release(Request):
 
 
 class ThrowRequest(Request):
-    seed: Annotated[int, Field(ge=0, lt=2**63)] | None = Field(
+    seed: Annotated[int, Field(ge=0, lt=2**63), Integral] | None = Field(
         None, description="throw seed; the next throw of the service's seed stream if omitted"
     )
     release: Release | None = Field(None, description="explicit release state (not with seed)")
@@ -125,7 +125,7 @@ def throw(s: Service, req: ThrowRequest) -> ThrowResponse:
 
 # tracker samples -----------------------------------------------------------------------------
 class SamplesRequest(Request):
-    since_step: Annotated[int, Field(ge=0)] = Field(
+    since_step: Annotated[int, Field(ge=0), Integral] = Field(
         0, description="samples reported at this control step or later (available_step)"
     )
 

@@ -8,11 +8,12 @@ and have the returned call run on the service loop's thread, where both of them 
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
 
 from catchsim_server.errors import CommandError
 
@@ -24,9 +25,26 @@ MAX_PAYLOAD_BYTES = 1 << 20
 
 
 class Request(BaseModel):
-    """Base of request models: strict JSON types, no unknown fields, no NaN or infinity."""
+    """Base of request models: strict JSON types, no unknown fields, no NaN or infinity.
+
+    Their ``int`` fields carry :data:`Integral`, so an integer-valued number (``287.0``)
+    counts as an integer, as in JSON Schema.
+    """
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
+
+
+def _integral(value: object) -> object:
+    # JSON Schema's "integer" is any number with a zero fractional part, and clients that
+    # keep every number as a double (MATLAB, JavaScript) send 287.0; strict mode would
+    # refuse it, lax mode would also take true and "287". NaN and infinity are not
+    # integral, so they stay floats and the int check refuses them.
+    return int(value) if type(value) is float and value.is_integer() else value
+
+
+Integral = BeforeValidator(_integral)
+"""Annotation for every ``int`` field of a request, after its ``Field`` constraints:
+``Annotated[int, Field(ge=0), Integral]`` takes 287 and 287.0, refuses 287.5, true, "287"."""
 
 
 class Response(BaseModel):
@@ -42,8 +60,9 @@ Handler = Callable[["Service", Any], BaseModel]
 class Command:
     """One entry of the registry.
 
-    ``control`` commands change the simulation and need the control lease; the others only
-    read. ``get`` marks commands whose request has no required field, served by HTTP GET too.
+    ``control`` commands change the simulation and need the control lease. ``safe``
+    commands change nothing at all (HTTP's safe methods): every non-control command but
+    those that change other state, such as ``release_control`` (the lease).
     """
 
     name: str
@@ -51,11 +70,19 @@ class Command:
     response: type[BaseModel]
     handler: Handler
     control: bool
+    safe: bool
     summary: str
+    description: str
+
+    @property
+    def body_required(self) -> bool:
+        """The request has a required field, so an empty body is refused."""
+        return any(f.is_required() for f in self.request.model_fields.values())
 
     @property
     def get(self) -> bool:
-        return not any(f.is_required() for f in self.request.model_fields.values())
+        """Served by HTTP GET too: safe, and callable without a body."""
+        return self.safe and not self.body_required
 
 
 REGISTRY: dict[str, Command] = {}
@@ -74,15 +101,31 @@ def load_builtin_commands() -> dict[str, Command]:
 
 
 def command(
-    name: str, request: type[Request], response: type[BaseModel], *, control: bool = False
+    name: str,
+    request: type[Request],
+    response: type[BaseModel],
+    *,
+    control: bool = False,
+    safe: bool | None = None,
 ) -> Callable[[Handler], Handler]:
-    """Register ``handler`` under ``name``; its docstring's first line is the summary."""
+    """Register ``handler`` under ``name``; its docstring's first line is the summary, the
+    rest the description.
+
+    ``safe`` defaults to ``not control``; pass ``safe=False`` for a non-control command that
+    still changes something. A control command is never safe.
+    """
+    is_safe = not control if safe is None else safe
+    if control and is_safe:
+        raise ValueError(f"command '{name}': a control command changes the simulation")
 
     def register(handler: Handler) -> Handler:
         if name in REGISTRY:
             raise ValueError(f"command '{name}' registered twice")
-        summary = (handler.__doc__ or "").strip().splitlines()[0] if handler.__doc__ else ""
-        REGISTRY[name] = Command(name, request, response, handler, control, summary)
+        doc = inspect.cleandoc(handler.__doc__ or "")
+        summary, _, description = doc.partition("\n")
+        REGISTRY[name] = Command(
+            name, request, response, handler, control, is_safe, summary, description.strip()
+        )
         return handler
 
     return register

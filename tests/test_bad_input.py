@@ -138,7 +138,16 @@ def cases(c: Client) -> list[tuple[str, str, bytes, str, str | None]]:
             "invalid_argument",
             "position.1",
         ),
-        ("float handle", "get_object_pose", b'{"handle": 25.0}', "invalid_argument", "handle"),
+        ("fractional handle", "get_object_pose", b'{"handle": 25.5}', "invalid_argument", "handle"),
+        ("string for int", "step", b'{"n": "2"}', "invalid_argument", "n"),
+        ("fractional seed", "reset", b'{"seed": 287.5}', "invalid_argument", "seed"),
+        (
+            "bool for int in a list",
+            "get_joint_state",
+            b'{"handles": [true]}',
+            "invalid_argument",
+            "handles.0",
+        ),
         ("bool for int", "step", b'{"n": true}', "invalid_argument", "n"),
         ("negative steps", "step", b'{"n": -1}', "invalid_argument", "n"),
         ("too many steps", "step", b'{"n": 1000000}', "invalid_argument", "n"),
@@ -209,7 +218,7 @@ def cases(c: Client) -> list[tuple[str, str, bytes, str, str | None]]:
     ]
 
 
-CASE_COUNT = 31
+CASE_COUNT = 34
 
 
 def test_every_case_is_run(prepared: Client) -> None:
