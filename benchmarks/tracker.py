@@ -16,7 +16,7 @@ import time
 
 from catchsim_server.scene import Scene, load_scene
 from catchsim_server.service import Service
-from catchsim_server.tracker_render import detect, render_scene
+from catchsim_server.tracker.render import detect, render_scene
 
 TARGET_REAL_TIME = 3.0
 RESOLUTIONS = ((160, 120), (320, 240), (640, 480))

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
+from catchsim_server.constants import Quat, Vec3
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import Request, Response, command
 
@@ -28,8 +29,6 @@ MAX_SPEED = 100.0
 MAX_STEPS = 10_000
 """Most control steps one ``step`` call may run."""
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
 Handle = Annotated[int, Field(ge=0, description="object handle from info/get_object_handle")]
 SignalName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:/-]{1,64}$")]
 SignalValue = int | float | Annotated[str, Field(max_length=4096)]

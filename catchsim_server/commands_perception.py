@@ -17,7 +17,8 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, Field
 
-from catchsim_server.commands import MAX_COORD, MAX_SPEED, Empty, Vec3, _bounded
+from catchsim_server.commands import MAX_COORD, MAX_SPEED, Empty, _bounded
+from catchsim_server.constants import Vec3
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import Request, Response, command
 from catchsim_server.thrower import ReleaseState, Throw, throw_from_release, throw_from_seed

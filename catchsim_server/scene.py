@@ -18,13 +18,9 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from catchsim_server.constants import G, Vec3
 from catchsim_server.thrower import ThrowDistribution
-from catchsim_server.tracker_config import CameraConfig
-
-G_STANDARD = 9.810665
-"""Gravity of METHOD.md, m/s^2."""
-
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+from catchsim_server.tracker.config import CameraConfig
 
 
 class _Strict(BaseModel):
@@ -36,7 +32,7 @@ class PhysicsConfig(_Strict):
 
     physics_dt: float = Field(0.0025, gt=0, le=0.01, description="physics step, s")
     control_dt: float = Field(0.01, gt=0, le=0.1, description="control step, s (100 Hz)")
-    gravity: float = Field(G_STANDARD, ge=0, le=20, description="gravity magnitude, m/s^2")
+    gravity: float = Field(G, ge=0, le=20, description="gravity magnitude, m/s^2")
 
     @model_validator(mode="after")
     def _integer_substeps(self) -> PhysicsConfig:

@@ -24,7 +24,7 @@ from catchsim_server.errors import CommandError
 from catchsim_server.registry import PreparedCall, load_builtin_commands
 from catchsim_server.scene import Scene
 from catchsim_server.task import CatchTask
-from catchsim_server.tracker import Tracker
+from catchsim_server.tracker.pipeline import Tracker
 from catchsim_server.world import World
 
 RunState = Literal["stopped", "running", "paused"]

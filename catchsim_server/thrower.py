@@ -23,8 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
-G = 9.810665
-"""Gravity, m/s^2 (METHOD.md)."""
+from catchsim_server.constants import G, Vec3
 
 FloatArray = NDArray[np.float64]
 
@@ -36,7 +35,6 @@ def _ordered(value: tuple[float, float]) -> tuple[float, float]:
 
 
 Range = Annotated[tuple[float, float], AfterValidator(_ordered)]
-Vec3 = tuple[float, float, float]
 
 
 class ThrowDistribution(BaseModel):
@@ -46,7 +44,9 @@ class ThrowDistribution(BaseModel):
     constraints that shape the accepted throws.
     """
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, frozen=True, validate_default=True
+    )
 
     distance: Range = Field(
         (3.0, 4.0), description="horizontal distance of the release point from the robot base, m"

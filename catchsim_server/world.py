@@ -254,10 +254,14 @@ class World:
 
     def reset(self) -> None:
         """Put the robot at home with zero velocity and stop all motors at home."""
+        self.reset_joints(self.home)
+
+    def reset_joints(self, q: np.ndarray) -> None:
+        """Teleport the controlled joints to ``q`` (shape (n,), rad) at rest, motors holding it."""
         cid = self._cid
-        for index, q in zip(self._joint_index, self.home, strict=True):
-            pb.resetJointState(self.robot, index, float(q), 0.0, physicsClientId=cid)
-        self.set_joint_targets(self.home, None)
+        for index, qk in zip(self._joint_index, q, strict=True):
+            pb.resetJointState(self.robot, index, float(qk), 0.0, physicsClientId=cid)
+        self.set_joint_targets(np.asarray(q, dtype=float), None)
 
     # joints -----------------------------------------------------------------------------
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:

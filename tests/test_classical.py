@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from catchsim_client.predictors.classical import ClassicalPredictor, fit_parabola
-from catchsim_client.predictors.parabola import G, Parabola
+from catchsim_client.predictors.parabola import Parabola
+from catchsim_server.constants import G
 
 
 def _flight(n: int = 15) -> tuple[Parabola, np.ndarray, np.ndarray]:

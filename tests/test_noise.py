@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from catchsim_server.noise import (
+from catchsim_server.thrower import ThrowDistribution, throw_from_seed, throw_seed
+from catchsim_server.tracker.ideal import causal_slope, ideal_track
+from catchsim_server.tracker.noise import (
     KINECT_K,
     KINECT_LATERAL_K,
     awgn,
@@ -13,8 +15,6 @@ from catchsim_server.noise import (
     depth_noise,
     depth_noise_world,
 )
-from catchsim_server.thrower import ThrowDistribution, throw_from_seed, throw_seed
-from catchsim_server.tracker_ideal import causal_slope, ideal_track
 
 
 def _measured_snr_db(clean: np.ndarray, noisy: np.ndarray) -> np.ndarray:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from catchsim_server.constants import G
 from catchsim_server.thrower import (
-    G,
     ReleaseState,
     ThrowDistribution,
     ballistic,

@@ -9,11 +9,11 @@ from scipy.spatial.transform import Rotation
 
 from catchsim_server.scene import Scene, load_scene
 from catchsim_server.service import Service
-from catchsim_server.tracker import line_slope
-from catchsim_server.tracker_camera import PinholeCamera, pixel_sample_points
-from catchsim_server.tracker_config import NoiseConfig
-from catchsim_server.tracker_ideal import causal_slope
-from catchsim_server.tracker_render import render_scene
+from catchsim_server.tracker.camera import PinholeCamera, pixel_sample_points
+from catchsim_server.tracker.config import NoiseConfig
+from catchsim_server.tracker.ideal import causal_slope
+from catchsim_server.tracker.pipeline import line_slope
+from catchsim_server.tracker.render import render_scene
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from catchsim_server.constants import G
 from catchsim_server.scene import load_scene
 from catchsim_server.world import World
-
-G = 9.810665
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Throw datasets: phase-A hand tracks, release states and flights, and ``catchsim dataset``.
 
 The throws come from :mod:`catchsim_server.thrower` and the samples from
-:mod:`catchsim_server.tracker_ideal`, the same code the server runs. Throw i of a dataset with
+:mod:`catchsim_server.tracker.ideal`, the same code the server runs. Throw i of a dataset with
 seed s is ``throw_from_seed(throw_seed(s, i), dist)``; its noise (and SNR draw) comes from
 ``default_rng(SeedSequence((throw_seed(s, i), 1)))``, so every throw is reproducible alone.
 
@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from catchsim_server.thrower import ThrowDistribution, throw_from_seed, throw_seed
-from catchsim_server.tracker_ideal import ideal_track
+from catchsim_server.tracker.ideal import ideal_track
 
 FORMAT_VERSION = 1
 NOISE_STREAM = 1

@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from catchsim_client.predictors.classical import fit_parabola
-from catchsim_client.predictors.parabola import G, Parabola
+from catchsim_client.predictors.parabola import Parabola
+from catchsim_server.constants import G
 
 FlightFit = Callable[[NDArray[np.float64], NDArray[np.float64]], Parabola]
 """``fit(t (n,) s, positions (n, 3) m) -> Parabola``: a flight fit from the samples so far."""

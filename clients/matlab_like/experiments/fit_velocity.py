@@ -19,7 +19,7 @@ from dataclasses import replace
 import numpy as np
 
 from catchsim_client.dataset import ThrowDataset
-from catchsim_server.tracker_ideal import causal_slope
+from catchsim_server.tracker.ideal import causal_slope
 
 REST_STREAM = 2
 """Second word of the rest samples' SeedSequence (the dataset's noise uses 1)."""

@@ -12,8 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-G = 9.810665
-"""Gravitational acceleration (m/s^2) used throughout the dissertation."""
+from catchsim_server.constants import G
 
 
 @dataclass(frozen=True)

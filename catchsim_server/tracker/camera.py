@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from catchsim_server.tracker_config import CameraConfig
+from catchsim_server.tracker.config import CameraConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -8,11 +8,11 @@ in view.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+from catchsim_server.constants import Vec3
 
 
 class NoiseConfig(BaseModel):

@@ -1,6 +1,6 @@
 """The depth-camera tracker: render -> detect -> deproject -> corrupt -> delay.
 
-A pinhole depth camera (:class:`~catchsim_server.tracker_camera.PinholeCamera`, set by the
+A pinhole depth camera (:class:`~catchsim_server.tracker.camera.PinholeCamera`, set by the
 scene's ``camera:`` section) takes a frame at every camera tick ``k / rate_hz`` of the
 simulation clock: at the first physics step at or after the tick, so a frame shows the
 world at its capture time ``t`` (s), which is the sample's ``time``. The hand and the ball
@@ -10,7 +10,7 @@ back until the simulation reaches ``t + latency``.
 Modes (``camera.mode``):
 
 * ``render``: TinyRenderer draws the tracked bodies
-  (:class:`~catchsim_server.tracker_render.CameraWorld`); each body's segmentation mask
+  (:class:`~catchsim_server.tracker.render.CameraWorld`); each body's segmentation mask
   gives its centroid ``(u, v)`` and nearest axial depth ``z_min`` (linearised depth
   buffer); the centre's depth is ``z_min + support`` (the ball's radius; the palm's half
   extent along the optical axis), and ``(u, v, depth)`` is deprojected through the
@@ -22,24 +22,25 @@ Modes (``camera.mode``):
 Both modes drop an object whose centre ray is blocked by another body of the scene (the
 arm, the floor): one ``rayTest`` in the physics world per object and frame.
 
-Noise (``camera.noise.model``), from :mod:`catchsim_server.noise`, after detection:
+Noise (``camera.noise.model``), from :mod:`catchsim_server.tracker.noise`, after detection:
 
 * ``depth``: Kinect-like, axial ``sigma_z = sigma0 + k z^2`` and lateral
-  ``sigma_xy = lateral_k z`` in the camera frame (:func:`~catchsim_server.noise.depth_noise_world`);
+  ``sigma_xy = lateral_k z`` in the camera frame
+  (:func:`~catchsim_server.tracker.noise.depth_noise_world`);
 * ``snr``: METHOD.md's AWGN at ``snr_db`` per coordinate series against that series' power;
   online, the power is the running mean of the squared true coordinates of that object's
-  samples so far (:func:`~catchsim_server.noise.snr_sigma`);
+  samples so far (:func:`~catchsim_server.tracker.noise.snr_sigma`);
 * ``none``.
 
 Velocities: the slope of the least-squares line through the object's last
 ``velocity_window`` measured positions against their capture times (the uneven-time form of
-:func:`~catchsim_server.tracker_ideal.causal_slope`, which it equals on even ticks; a lag of
+:func:`~catchsim_server.tracker.ideal.causal_slope`, which it equals on even ticks; a lag of
 about ``(window - 1) / 2`` frames). A dropout restarts the fit; the first sample of a run
 has no velocity (``null``).
 
 The ``hand`` point is the grip point (where the ball sits in the palm, the palm centre
 minus the world's ``hand_offset``), so during phase A the hand track is the ball track, as
-in the datasets of :mod:`catchsim_server.tracker_ideal`. Unlike those datasets, the server
+in the datasets of :mod:`catchsim_server.tracker.ideal`. Unlike those datasets, the server
 reports every object it sees: the ball is valid in the hand too.
 
 Sample (one dict per frame, world frame, JSON-ready):
@@ -73,10 +74,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from catchsim_server.noise import camera_rotation, depth_noise_world, snr_sigma
 from catchsim_server.scene import Scene
-from catchsim_server.tracker_camera import PinholeCamera
-from catchsim_server.tracker_render import CameraWorld, Detection, detect, occluded, render_scene
+from catchsim_server.tracker.camera import PinholeCamera
+from catchsim_server.tracker.noise import camera_rotation, depth_noise_world, snr_sigma
+from catchsim_server.tracker.render import CameraWorld, Detection, detect, occluded, render_scene
 from catchsim_server.world import World
 
 FloatArray = NDArray[np.float64]

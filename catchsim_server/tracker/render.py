@@ -22,7 +22,7 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
-from catchsim_server.tracker_camera import PinholeCamera, linearise_depth, pixel_sample_points
+from catchsim_server.tracker.camera import PinholeCamera, linearise_depth, pixel_sample_points
 
 FloatArray = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ Noise (``mode``):
 * ``"snr"``: METHOD.md's AWGN at ``snr_db``, per coordinate series against its measured
   power; the hand's phase-A samples and the ball's flight samples are separate series.
 * ``"depth"``: Kinect-like depth-dependent noise for a camera at ``camera_position`` looking
-  at ``camera_target`` (see :mod:`catchsim_server.noise`).
+  at ``camera_target`` (see :mod:`catchsim_server.tracker.noise`).
 * ``"none"``: truth.
 
 Velocities (``velocity``):
@@ -32,14 +32,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from catchsim_server.noise import (
+from catchsim_server.thrower import Throw
+from catchsim_server.tracker.noise import (
     KINECT_K,
     KINECT_LATERAL_K,
     KINECT_SIGMA0,
     awgn,
     depth_noise_world,
 )
-from catchsim_server.thrower import Throw
 
 FloatArray = NDArray[np.float64]
 NoiseMode = Literal["snr", "depth", "none"]
