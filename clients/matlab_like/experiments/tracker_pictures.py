@@ -1,15 +1,22 @@
-"""Pictures of the depth-camera tracker, run in process (no server needed).
+"""Pictures of the depth-camera tracker, taken over the wire from an embedded server.
 
-* ``tracker_depth_frame.png``: the camera's depth image of ``catch_6dof`` mid-flight with the
-  tracker's detections (circles: measured, crosses: truth) of the ball and the hand;
-* ``tracker_throw.png``: one tracked throw, measured ball and hand samples against the true
-  ball track per axis, with the release marked.
+* ``tracker_depth_frame.png``: the camera's depth image of ``catch_6dof`` mid-flight
+  (``get_camera_image``) with the latest tracker sample (circles: measured) and the true
+  ball and hand at the image's time (crosses: ``get_ground_truth``);
+* ``tracker_throw.png``: one tracked throw, measured ball and hand samples (from the ``step``
+  replies) against the true ball track per axis, with the release marked.
+
+The pixel positions come from the scene's camera model (``catchsim_server.tracker.camera``,
+one of the modules the client shares with the server), so the client reads no server state
+beyond what the commands return.
 """
 
 from __future__ import annotations
 
 import argparse
+import base64
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -17,8 +24,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from catchsim_client.client import Client  # noqa: E402
+from catchsim_client.embedded import EmbeddedServer  # noqa: E402
 from catchsim_server.scene import load_scene  # noqa: E402
-from catchsim_server.service import Service  # noqa: E402
+from catchsim_server.tracker.camera import PinholeCamera  # noqa: E402
+
+SCENE = "catch_6dof"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,25 +40,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.25,
         help="s after release at which the depth frame is taken",
     )
+    parser.add_argument(
+        "--connect", default=None, help="zenoh endpoint of a running catch_6dof server"
+    )
 
 
-def _depth_frame(service: Service, path: Path) -> Path:
-    tracker = service.tracker
-    camera = tracker.camera
-    _, depth = tracker.image()
-    sample = tracker.history[-1]
-    truth = tracker.truth[-1]
+def _depth_frame(
+    camera: PinholeCamera,
+    image: dict[str, Any],
+    truth: dict[str, Any],
+    sample: dict[str, Any] | None,
+    path: Path,
+) -> Path:
+    raw = base64.b64decode(image["depth"])
+    depth = np.frombuffer(raw, dtype="<f4").reshape(image["height"], image["width"])
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
     shown = np.where(depth < camera.far - 1e-3, depth, np.nan)
-    image = ax.imshow(shown, cmap="viridis", extent=(0, camera.width, camera.height, 0))
-    fig.colorbar(image, ax=ax, label="depth along the optical axis, m")
+    im = ax.imshow(shown, cmap="viridis", extent=(0, camera.width, camera.height, 0))
+    fig.colorbar(im, ax=ax, label="depth along the optical axis, m")
     for name, colour in (("ball", "tab:orange"), ("hand", "tab:red")):
-        u, v, _ = camera.project(np.array(truth[name]))
-        ax.plot(u, v, "x", color="white", markersize=8)
-        if sample[f"{name}_valid"]:
+        u, v, _ = camera.project(np.array(truth[name]["position"]))
+        ax.plot(u, v, "x", color="k", markersize=8, label=f"{name} true")
+        if sample is not None and sample[f"{name}_valid"]:
             mu, mv, _ = camera.project(np.array(sample[name]))
             ax.plot(mu, mv, "o", mfc="none", color=colour, markersize=12, label=f"{name} measured")
-    ax.set_title(f"depth frame at t = {sample['time']:.3f} s ({camera.width}x{camera.height})")
+    when = f"t = {image['time']:.3f} s"
+    if sample is not None:
+        when += f", latest sample captured at {sample['time']:.3f} s"
+    ax.set_title(f"depth frame at {when} ({camera.width}x{camera.height})", fontsize=9)
     ax.set_xlabel("u, px")
     ax.set_ylabel("v, px")
     ax.legend(loc="lower right", fontsize=8)
@@ -83,22 +103,47 @@ def _throw_plot(samples: list[dict], truth: list[dict], release: float, path: Pa
     return path
 
 
+def _play(client: Client, mid_flight: float, out: Path) -> list[Path]:
+    dt = client.info()["control_dt"]
+    client.start()
+    throw = client.call("throw")
+    samples: list[dict[str, Any]] = []
+    truth: list[dict[str, Any]] = []
+
+    def advance(until: float) -> None:
+        while True:
+            gt = client.call("get_ground_truth")
+            truth.append({"time": gt["time"], "ball": gt["ball"]["position"]})
+            if gt["time"] >= until - 1e-9 or gt["phase"] in ("caught", "landed"):
+                return
+            samples.extend(client.step()["tracker"])
+
+    advance(throw["release_time"] + mid_flight)
+    camera = PinholeCamera(load_scene(SCENE).camera)
+    image = client.call("get_camera_image")
+    gt = client.call("get_ground_truth")
+    paths = [_depth_frame(camera, image, gt, samples[-1] if samples else None, out / FRAME)]
+    advance(float("inf"))
+    samples.extend(client.step(n=max(1, round(0.05 / dt)))["tracker"])
+    paths.append(_throw_plot(samples, truth, throw["release_time"], out / "tracker_throw.png"))
+    return paths
+
+
+FRAME = "tracker_depth_frame.png"
+
+
 def run(args: argparse.Namespace) -> int:
     """Throw once in ``catch_6dof`` and draw the pictures into ``args.out``."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    service = Service(load_scene("catch_6dof"), seed=args.seed)
-    service.state = "running"
-    throw = service.task.next_seeded_throw()
-    service.task.start_throw(throw, service.time)
-    dt = service.scene.physics.control_dt
-    samples = service.advance(int((throw.release_time + args.mid_flight) / dt)).tracker
-    paths = [_depth_frame(service, out / "tracker_depth_frame.png")]
-    rest = throw.duration - throw.release_time - args.mid_flight
-    samples += service.advance(max(1, int(rest / dt) + 5)).tracker
-    truth = list(service.tracker.truth)
-    paths.append(_throw_plot(samples, truth, throw.release_time, out / "tracker_throw.png"))
-    service.close()
+    server = None if args.connect else EmbeddedServer(SCENE, seed=args.seed).start()
+    endpoint = args.connect or server.zenoh_endpoint
+    try:
+        with Client.zenoh([endpoint]) as client:
+            paths = _play(client, args.mid_flight, out)
+    finally:
+        if server is not None:
+            server.stop()
     for path in paths:
         print(path)
     return 0
