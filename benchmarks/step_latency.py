@@ -38,6 +38,7 @@ import httpx
 
 from catchsim_client.embedded import EmbeddedServer, free_port
 from catchsim_client.wire import ZenohWire
+from catchsim_server.dispatch import run_json
 from catchsim_server.registry import CallMeta, prepare
 from catchsim_server.scene import load_scene
 from catchsim_server.service import Service
@@ -93,7 +94,7 @@ def main() -> None:
     raw_step = b'{"n":1}'
 
     def local_once() -> bytes:
-        return local.run_json(prepare("step", raw_step, CallMeta(), None))[1]
+        return run_json(local, prepare("step", raw_step, CallMeta(), None))[1]
 
     size = len(local_once())
     payload = json.dumps({"pad": "x" * (size - 11)}).encode()

@@ -48,7 +48,7 @@ def frame_costs(width: int, height: int, frames: int) -> tuple[float, float]:
 def real_time_factor(scene: Scene, seconds: float) -> float:
     """Simulated seconds per wall second over back-to-back seeded throws."""
     service = Service(scene, seed=1)
-    service.state = "running"
+    service.start()
     steps = int(round(seconds / scene.physics.control_dt))
     start = time.perf_counter()
     done = 0

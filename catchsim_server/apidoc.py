@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from catchsim_server.registry import REGISTRY, load_builtin_commands
+import catchsim_server.commands  # noqa: F401  (importing it fills the registry)
+from catchsim_server.registry import REGISTRY
 
 
 def _type(schema: dict[str, Any], defs: dict[str, Any]) -> str:
@@ -49,7 +50,6 @@ def _fields(model: type) -> list[str]:
 
 def command_table() -> str:
     """Markdown table: command, what it does, whether it needs the control lease."""
-    load_builtin_commands()
     lines = ["| command | does | control |", "|---|---|---|"]
     for cmd in REGISTRY.values():
         lines.append(f"| `{cmd.name}` | {cmd.summary} | {'yes' if cmd.control else ''} |")
@@ -58,7 +58,6 @@ def command_table() -> str:
 
 def reference() -> str:
     """The whole ``docs/api.md`` page."""
-    load_builtin_commands()
     out = [
         "# Command reference",
         "",

@@ -3,21 +3,20 @@
 A :class:`Command` is a name, a request model, a response model and a handler taking the
 service. Transports never see handlers: they hand raw JSON bytes and call metadata (token,
 client id) to :func:`prepare`, which authenticates, bounds the size, parses and validates,
-and have the returned call run on the service loop's thread, where both of them prepare too.
+and have the returned call run by :mod:`catchsim_server.dispatch` on the service loop's
+thread. The command modules (:mod:`catchsim_server.commands`) import this one to register;
+this module imports none of them, nor the service.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from catchsim_server.errors import CommandError
-
-if TYPE_CHECKING:
-    from catchsim_server.service import Service
 
 MAX_PAYLOAD_BYTES = 1 << 20
 """Largest request accepted, bytes; larger ones are refused before parsing."""
@@ -35,7 +34,10 @@ class Response(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-Handler = Callable[["Service", Any], BaseModel]
+Handler = Callable[..., BaseModel]
+"""``handler(service, request)``, or ``handler(service, request, caller)`` for commands that
+need the caller's client id (the lease's own commands); the service is a
+:class:`~catchsim_server.service.Service`."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class Command:
     handler: Handler
     control: bool
     summary: str
+    takes_caller: bool
 
     @property
     def get(self) -> bool:
@@ -59,18 +62,6 @@ class Command:
 
 
 REGISTRY: dict[str, Command] = {}
-
-BUILTIN_COMMAND_MODULES = ("catchsim_server.commands", "catchsim_server.commands_perception")
-"""Modules whose import registers the server's commands."""
-
-
-def load_builtin_commands() -> dict[str, Command]:
-    """Import the built-in command modules (once) and return the registry."""
-    import importlib
-
-    for module in BUILTIN_COMMAND_MODULES:
-        importlib.import_module(module)
-    return REGISTRY
 
 
 def command(
@@ -82,7 +73,8 @@ def command(
         if name in REGISTRY:
             raise ValueError(f"command '{name}' registered twice")
         summary = (handler.__doc__ or "").strip().splitlines()[0] if handler.__doc__ else ""
-        REGISTRY[name] = Command(name, request, response, handler, control, summary)
+        takes_caller = "caller" in inspect.signature(handler).parameters
+        REGISTRY[name] = Command(name, request, response, handler, control, summary, takes_caller)
         return handler
 
     return register

@@ -12,22 +12,25 @@ running, with calls served in between.
 
 from __future__ import annotations
 
-import time
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
-from pydantic import BaseModel
+import numpy as np
 
 from catchsim_server import __version__
 from catchsim_server.errors import CommandError
-from catchsim_server.registry import PreparedCall, load_builtin_commands
 from catchsim_server.scene import Scene
 from catchsim_server.task import CatchTask
+from catchsim_server.thrower import Throw
 from catchsim_server.tracker.pipeline import Tracker
 from catchsim_server.world import World
 
 RunState = Literal["stopped", "running", "paused"]
+
+FLYING = ("phase_a", "flight")
+"""Task phases during which a new throw is refused."""
 
 
 class StateSink(Protocol):
@@ -35,7 +38,8 @@ class StateSink(Protocol):
 
     def wants(self) -> bool: ...
 
-    def send(self, state: dict[str, Any]) -> None: ...
+    def send(self, state: str) -> None:
+        """Take one state, JSON text (fields in docs/api.md, "Streams")."""
 
 
 @dataclass
@@ -77,6 +81,19 @@ class Observation:
     events: list[dict] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class JointCommand:
+    """Targets for some controlled joints: positions (rad) or velocities (rad/s), not both.
+
+    ``slots`` index :attr:`World.joint_handles` (see :meth:`Service.joint_slots`); ``values``
+    has shape (len(slots),).
+    """
+
+    slots: list[int]
+    values: np.ndarray
+    kind: Literal["positions", "velocities"]
+
+
 class Service:
     """Owns world, task and tracker; runs prepared calls.
 
@@ -101,7 +118,6 @@ class Service:
         token: str | None = None,
         lease_timeout: float = 10.0,
     ) -> None:
-        load_builtin_commands()
         self.scene = scene
         self.token = token
         self.lease = Lease(lease_timeout)
@@ -111,7 +127,6 @@ class Service:
         self.synchronous = True
         self.sinks: list[StateSink] = []
         self.sample_listeners: list[Callable[[dict[str, Any]], None]] = []
-        self.caller = "anonymous"
         self.restore(seed)
 
     # lifecycle of the simulated scene -------------------------------------------------
@@ -129,6 +144,107 @@ class Service:
     def time(self) -> float:
         """Simulation time, s (exactly ``step * control_dt``)."""
         return self.step_count * self.scene.physics.control_dt
+
+    # the simulation's verbs ------------------------------------------------------------
+    def start(self) -> None:
+        """Start (or resume) the simulation."""
+        self.state = "running"
+
+    def stop(self) -> None:
+        """Stop and restore the scene to time 0 (as V-REP does)."""
+        self.state = "stopped"
+        self.restore()
+
+    def pause(self) -> None:
+        """Pause a running simulation."""
+        if self.state != "running":
+            raise CommandError("failed_precondition", f"cannot pause while {self.state}")
+        self.state = "paused"
+
+    def reset(self, seed: int | None = None) -> None:
+        """Restore the scene to time 0, keeping the lifecycle state; optionally reseed."""
+        self.restore(seed)
+
+    def set_synchronous(self, enabled: bool) -> None:
+        """On: the world advances only on :meth:`step`. Off: the service loop's clock."""
+        self.synchronous = enabled
+
+    def joint_slots(self, handles: list[int], field: str) -> list[int]:
+        """Control-order slots of controlled-joint handles.
+
+        Raises
+        ------
+        CommandError
+            ``not_found`` or ``invalid_argument`` naming ``{field}.{i}``.
+        """
+        slots = []
+        for i, h in enumerate(handles):
+            if self.world.object_by_handle(h) is None:
+                raise CommandError("not_found", f"no object with handle {h}", f"{field}.{i}")
+            slot = self.world.joint_slot(h)
+            if slot is None:
+                raise CommandError(
+                    "invalid_argument", f"handle {h} is not a controlled joint", f"{field}.{i}"
+                )
+            slots.append(slot)
+        return slots
+
+    def set_joint_targets(self, command: JointCommand) -> np.ndarray:
+        """Apply joint targets; return them as applied (clipped to the limits)."""
+        if command.kind == "positions":
+            return self.world.set_joint_targets(command.values, None, command.slots)
+        return self.world.set_joint_targets(None, command.values, command.slots)
+
+    def step(self, n: int, command: JointCommand | None = None) -> Observation:
+        """Apply ``command`` (optional), then run ``n`` control steps (synchronous mode).
+
+        Raises
+        ------
+        CommandError
+            ``failed_precondition`` unless running in synchronous mode; nothing is applied.
+        """
+        if self.state != "running":
+            raise CommandError("failed_precondition", f"cannot step while {self.state}; send start")
+        if not self.synchronous:
+            raise CommandError(
+                "failed_precondition", "step drives synchronous mode only; send set_synchronous"
+            )
+        if command is not None:
+            self.set_joint_targets(command)
+        return self.advance(n)
+
+    def throw(self, throw: Throw | None = None) -> tuple[int, Throw]:
+        """Start ``throw`` now (the next of the seed stream if None); return its id and it.
+
+        Raises
+        ------
+        CommandError
+            ``failed_precondition`` unless running with no throw in phase A or flight.
+        """
+        if self.state != "running":
+            raise CommandError(
+                "failed_precondition", f"cannot throw while {self.state}; send start"
+            )
+        if self.task.phase in FLYING:
+            raise CommandError(
+                "failed_precondition",
+                f"throw {self.task.throw_id} is still in {self.task.phase}; "
+                "wait for its catch or landing",
+            )
+        throw = self.task.next_seeded_throw() if throw is None else throw
+        return self.task.start_throw(throw, self.time), throw
+
+    def set_object_pose(self, handle: int, position: np.ndarray, orientation: np.ndarray) -> None:
+        """Teleport a free body (checked by the caller); the ball is then left to physics."""
+        if handle == self.world.ball.handle:
+            self.task.free_ball()
+        self.world.set_pose(handle, position, orientation)
+
+    def set_object_velocity(self, handle: int, linear: np.ndarray, angular: np.ndarray) -> None:
+        """Set a free body's twist; on the ball this launches it (a manual throw)."""
+        if handle == self.world.ball.handle:
+            self.task.free_ball()
+        self.world.set_velocity(handle, linear, angular)
 
     def advance(self, n: int) -> Observation:
         """Run ``n`` control steps; return the tracker samples and events they produced."""
@@ -184,45 +300,9 @@ class Service:
     def _publish(self) -> None:
         wanting = [s for s in self.sinks if s.wants()]
         if wanting:
-            message = self.state_message()
+            text = json.dumps(self.state_message(), separators=(",", ":"))
             for sink in wanting:
-                sink.send(message)
-
-    # calls --------------------------------------------------------------------------------
-    def _execute(self, call: PreparedCall) -> BaseModel:
-        self.caller = call.meta.client
-        lease = (self.lease.holder, self.lease.expires)
-        try:
-            if call.command.control:
-                self.lease.check(call.meta.client, time.monotonic())
-            return call.command.handler(self, call.request)
-        except CommandError:
-            # a refused command must not even have taken the lease
-            self.lease.holder, self.lease.expires = lease
-            raise
-
-    def run(self, call: PreparedCall) -> dict[str, Any]:
-        """Run a prepared call here and now; return the response dict.
-
-        Raises
-        ------
-        CommandError
-            The command was refused and changed nothing.
-        """
-        return self._execute(call).model_dump(mode="json")
-
-    def run_json(self, call: PreparedCall) -> tuple[CommandError | None, bytes]:
-        """Like :meth:`run`, encoded: ``(None, JSON body)`` or ``(error, error body)``.
-
-        Never raises: a handler bug becomes an ``internal`` error, not a dead thread.
-        """
-        try:
-            return None, self._execute(call).model_dump_json().encode()
-        except CommandError as exc:
-            return exc, exc.body_json()
-        except Exception as exc:
-            err = CommandError("internal", f"{type(exc).__name__}: {exc}")
-            return err, err.body_json()
+                sink.send(text)
 
     def close(self) -> None:
         """Disconnect physics."""

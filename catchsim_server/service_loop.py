@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
+from catchsim_server.dispatch import run_json
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import PreparedCall
 from catchsim_server.service import Service
@@ -81,8 +82,9 @@ class ServiceLoop:
             self._sources.remove(source)
 
     def run_json(self, call: PreparedCall) -> tuple[CommandError | None, bytes]:
-        """Run ``call`` now (loop thread): :meth:`Service.run_json` and :meth:`served`."""
-        result = self.service.run_json(call)
+        """Run ``call`` now (loop thread): :func:`~catchsim_server.dispatch.run_json`, then
+        :meth:`served`."""
+        result = run_json(self.service, call)
         self.served()
         return result
 

@@ -277,7 +277,7 @@ class World:
         positions: np.ndarray | None,
         velocities: np.ndarray | None,
         slots: list[int] | None = None,
-    ) -> None:
+    ) -> np.ndarray:
         """Command position or velocity targets, clipped to the joint limits.
 
         Parameters
@@ -288,35 +288,45 @@ class World:
             Velocity targets (used when ``positions`` is None).
         slots : list of int, optional
             Which controlled joints (indices into :attr:`joint_handles`); all by default.
+
+        Returns
+        -------
+        ndarray, shape (k,)
+            The targets applied after clipping (rad or rad/s, as given).
         """
         slots = list(range(len(self._joint_index))) if slots is None else slots
         lim = self.limits
+        idx = np.asarray(slots, dtype=int)
+        if positions is not None:
+            applied = np.clip(np.asarray(positions, dtype=float), lim.lower[idx], lim.upper[idx])
+        else:
+            vmax = lim.max_velocity[idx]
+            applied = np.clip(np.asarray(velocities, dtype=float), -vmax, vmax)
         cid = self._cid
         gain = self.scene.robot.position_gain
-        for k, slot in enumerate(slots):
+        for slot, value in zip(slots, applied.tolist(), strict=True):
             index = self._joint_index[slot]
             if positions is not None:
-                q = float(np.clip(positions[k], lim.lower[slot], lim.upper[slot]))
                 pb.setJointMotorControl2(
                     self.robot,
                     index,
                     pb.POSITION_CONTROL,
-                    targetPosition=q,
+                    targetPosition=value,
                     force=float(lim.max_effort[slot]),
                     maxVelocity=float(lim.max_velocity[slot]),
                     positionGain=gain,
                     physicsClientId=cid,
                 )
-            elif velocities is not None:
-                vmax = float(lim.max_velocity[slot])
+            else:
                 pb.setJointMotorControl2(
                     self.robot,
                     index,
                     pb.VELOCITY_CONTROL,
-                    targetVelocity=float(np.clip(velocities[k], -vmax, vmax)),
+                    targetVelocity=value,
                     force=float(lim.max_effort[slot]),
                     physicsClientId=cid,
                 )
+        return applied
 
     # poses and velocities ---------------------------------------------------------------
     def pose(self, handle: int) -> tuple[np.ndarray, np.ndarray]:

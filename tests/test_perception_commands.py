@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from catchsim_server.dispatch import run
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import CallMeta, prepare
 from catchsim_server.scene import load_scene
@@ -25,7 +26,7 @@ def service():
 
 def call(s: Service, name: str, body: dict | None = None) -> dict:
     raw = json.dumps(body).encode() if body is not None else b""
-    return s.run(prepare(name, raw, CallMeta(), None))
+    return run(s, prepare(name, raw, CallMeta(), None))
 
 
 def refused(s: Service, name: str, body: dict | None = None) -> CommandError:
@@ -63,7 +64,7 @@ def test_bad_throw_requests_name_the_field_and_change_nothing(service: Service) 
     ]
     for body, field in cases:
         with pytest.raises(CommandError) as info:
-            service.run(prepare("throw", json.dumps(body).encode(), CallMeta(), None))
+            run(service, prepare("throw", json.dumps(body).encode(), CallMeta(), None))
         assert info.value.code == "invalid_argument"
         assert info.value.field == field
     assert (service.task.throw_id, service.task.throw_count, service.task.phase) == before

@@ -24,7 +24,7 @@ def _scene(**camera) -> Scene:
 
 
 def _throw(service: Service, extra: float = 0.1) -> list[dict]:
-    service.state = "running"
+    service.start()
     throw = service.task.next_seeded_throw()
     service.task.start_throw(throw, service.time)
     dt = service.scene.physics.control_dt
@@ -161,7 +161,7 @@ def test_recall_in_view_and_unoccluded() -> None:
 def test_noise_statistics_match_the_model(model: str) -> None:
     noise = NoiseConfig(model=model, snr_db=40.0)
     service = Service(_scene(mode="ideal", noise=noise), seed=2)
-    service.state = "running"
+    service.start()
     samples = service.advance(2000).tracker  # 20 s at rest in the hand: 600 frames
     truth = np.array(service.tracker.truth[-1]["ball"])
     ball = np.array([s["ball"] for s in samples if s["ball_valid"]])
@@ -188,7 +188,7 @@ def test_same_seed_same_samples_other_seed_other_noise() -> None:
     runs = []
     for seed in (5, 5, 6):
         service = Service(_scene(), seed=seed)
-        service.state = "running"
+        service.start()
         service.task.start_throw(service.task.next_seeded_throw(), 0.0)
         runs.append(service.advance(60).tracker)
         service.close()
@@ -198,7 +198,7 @@ def test_same_seed_same_samples_other_seed_other_noise() -> None:
 
 def test_latency_holds_samples_back() -> None:
     service = Service(_scene(mode="ideal", latency=0.05))
-    service.state = "running"
+    service.start()
     first = service.advance(4).tracker
     assert first == []  # the frame at t = 0 is due at 0.05 s
     samples = service.advance(30).tracker
@@ -215,7 +215,7 @@ def test_latency_holds_samples_back() -> None:
 
 def test_frames_at_the_camera_rate() -> None:
     service = Service(_scene(mode="ideal"))
-    service.state = "running"
+    service.start()
     samples = service.advance(100).tracker  # 1 s: ticks 0, 1/30, ..., 1
     times = np.array([s["time"] for s in samples])
     assert len(samples) == 31

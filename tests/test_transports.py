@@ -6,7 +6,7 @@ import httpx
 import pytest
 
 from catchsim_client.client import Client
-from catchsim_server.registry import load_builtin_commands
+from catchsim_server.dispatch import REGISTRY
 
 
 def _run_script(c: Client, seed: int) -> list[dict]:
@@ -33,7 +33,7 @@ def test_same_seed_and_commands_give_identical_observations(zclient, hclient) ->
 
 
 def test_every_command_is_served_on_both_transports(server, zclient) -> None:
-    names = sorted(load_builtin_commands())
+    names = sorted(REGISTRY)
     assert httpx.get(f"{server.http_url}/docs", trust_env=False).status_code == 200
     assert httpx.get(f"{server.http_url}/health", trust_env=False).json()["status"] == "ok"
     openapi = httpx.get(f"{server.http_url}/openapi.json", trust_env=False).json()

@@ -15,7 +15,6 @@ runs on the service loop's thread (:mod:`catchsim_server.service_loop`).
 from __future__ import annotations
 
 import asyncio
-import json
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from typing import Any
@@ -144,12 +143,11 @@ class StreamHub:
     def wants(self) -> bool:
         return bool(self.readers)
 
-    def send(self, state: dict[str, Any]) -> None:
-        text = json.dumps(state, separators=(",", ":"))
+    def send(self, state: str) -> None:
         for q in self.readers:
             if q.full():
                 q.get_nowait()
-            q.put_nowait(text)
+            q.put_nowait(state)
 
 
 def create_app(runner: ServiceLoop) -> CommandRoutes:

@@ -70,8 +70,8 @@ class _Publisher:
     def wants(self) -> bool:
         return self.publisher.matching_status.matching
 
-    def send(self, state: dict[str, Any]) -> None:
-        self.publisher.put(json.dumps(state, separators=(",", ":")))
+    def send(self, state: str) -> None:
+        self.publisher.put(state)
 
 
 class ZenohTransport:

@@ -1,11 +1,9 @@
-"""Perception commands: ``throw``, ``get_tracker_samples``, ``get_camera_image``,
+"""Throws and perception: ``throw``, ``get_tracker_samples``, ``get_camera_image``,
 ``get_ground_truth``.
 
 Images travel as JSON on both transports (the registry path): ``rgb`` is a base64 PNG and
 ``depth`` base64 of float32 little-endian metres along the optical axis, row-major
 (H, W), row 0 at the top. See docs/tracker.md.
-
-Importing this module registers the commands in :data:`catchsim_server.registry.REGISTRY`.
 """
 
 from __future__ import annotations
@@ -17,7 +15,7 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, Field
 
-from catchsim_server.commands import MAX_COORD, MAX_SPEED, Empty, _bounded
+from catchsim_server.commands.models import MAX_COORD, MAX_SPEED, Empty, bounded
 from catchsim_server.constants import Vec3
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import Request, Response, command
@@ -25,9 +23,6 @@ from catchsim_server.thrower import ReleaseState, Throw, throw_from_release, thr
 
 if TYPE_CHECKING:
     from catchsim_server.service import Service
-
-FLYING = ("phase_a", "flight")
-"""Task phases during which a new throw is refused."""
 
 
 # throw ---------------------------------------------------------------------------------------
@@ -78,8 +73,8 @@ def _throw_info(throw: Throw) -> ThrowInfo:
 
 
 def _explicit_throw(s: Service, release: Release) -> Throw:
-    position = _bounded(release.position, MAX_COORD, "release.position", "m")
-    velocity = _bounded(release.velocity, MAX_SPEED, "release.velocity", "m/s")
+    position = bounded(release.position, MAX_COORD, "release.position", "m")
+    velocity = bounded(release.velocity, MAX_SPEED, "release.velocity", "m/s")
     if position[2] <= s.scene.ball.radius:
         raise CommandError(
             "invalid_argument",
@@ -99,22 +94,14 @@ def throw(s: Service, req: ThrowRequest) -> ThrowResponse:
     """
     if req.seed is not None and req.release is not None:
         raise CommandError("invalid_argument", "give seed or release, not both", "release")
-    explicit = _explicit_throw(s, req.release) if req.release is not None else None
-    if s.state != "running":
-        raise CommandError("failed_precondition", f"cannot throw while {s.state}; send start")
-    if s.task.phase in FLYING:
-        raise CommandError(
-            "failed_precondition",
-            f"throw {s.task.throw_id} is still in {s.task.phase}; wait for its catch or landing",
-        )
-    if explicit is not None:
-        new = explicit
+    if req.release is not None:
+        new = _explicit_throw(s, req.release)
     elif req.seed is not None:
         new = throw_from_seed(req.seed, s.scene.throws)
     else:
-        new = s.task.next_seeded_throw()
+        new = None
+    throw_id, new = s.throw(new)
     start = s.time
-    throw_id = s.task.start_throw(new, start)
     return ThrowResponse(
         throw_id=throw_id,
         seed=new.seed,

@@ -1,0 +1,47 @@
+"""Joint state and joint targets of the controlled joints."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Annotated
+
+from pydantic import Field
+
+from catchsim_server.commands.models import Handle, Joints, JointTargets, joint_command
+from catchsim_server.registry import Request, Response, command
+
+if TYPE_CHECKING:
+    from catchsim_server.service import Service
+
+
+class JointStateRequest(Request):
+    handles: Annotated[list[Handle], Field(max_length=32)] | None = Field(
+        None, description="controlled joints to read; all if omitted"
+    )
+
+
+@command("get_joint_state", JointStateRequest, Joints)
+def get_joint_state(s: Service, req: JointStateRequest) -> Joints:
+    """Positions (rad) and velocities (rad/s) of controlled joints."""
+    joints = s.joints()
+    if req.handles is None:
+        return Joints(**joints)
+    slots = s.joint_slots(req.handles, "handles")
+    return Joints(
+        handles=list(req.handles),
+        positions=[joints["positions"][k] for k in slots],
+        velocities=[joints["velocities"][k] for k in slots],
+    )
+
+
+class TargetsResponse(Response):
+    handles: list[int]
+    positions: list[float] | None = Field(None, description="applied targets after clipping, rad")
+    velocities: list[float] | None = Field(None, description="applied targets after clipping")
+
+
+@command("set_joint_targets", JointTargets, TargetsResponse, control=True)
+def set_joint_targets(s: Service, req: JointTargets) -> TargetsResponse:
+    """Position or velocity targets of controlled joints, clipped to their limits."""
+    command_ = joint_command(s, req, "")
+    applied = s.set_joint_targets(command_).tolist()
+    return TargetsResponse(handles=req.handles, **{command_.kind: applied})

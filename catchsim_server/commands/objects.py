@@ -1,0 +1,94 @@
+"""Poses and twists of the scene's objects."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pydantic import Field
+
+from catchsim_server.commands.models import (
+    MAX_COORD,
+    MAX_SPEED,
+    Handle,
+    Pose,
+    Twist,
+    bounded,
+    movable_object,
+    readable_object,
+)
+from catchsim_server.constants import Quat, Vec3
+from catchsim_server.errors import CommandError
+from catchsim_server.registry import Request, command
+
+if TYPE_CHECKING:
+    from catchsim_server.service import Service
+
+
+class HandleRequest(Request):
+    handle: Handle
+
+
+def _pose(s: Service, handle: int) -> Pose:
+    pos, orn = s.world.pose(handle)
+    return Pose(position=pos.tolist(), orientation=orn.tolist())
+
+
+def _twist(s: Service, handle: int) -> Twist:
+    lin, ang = s.world.velocity(handle)
+    return Twist(linear=lin.tolist(), angular=ang.tolist())
+
+
+@command("get_object_pose", HandleRequest, Pose)
+def get_object_pose(s: Service, req: HandleRequest) -> Pose:
+    """World position and orientation of any object."""
+    readable_object(s, req.handle)
+    return _pose(s, req.handle)
+
+
+class SetPoseRequest(Request):
+    handle: Handle
+    position: Vec3 = Field(description="world, m")
+    orientation: Quat | None = Field(None, description="(x, y, z, w); kept if omitted")
+
+
+@command("set_object_pose", SetPoseRequest, Pose, control=True)
+def set_object_pose(s: Service, req: SetPoseRequest) -> Pose:
+    """Teleport a free body (the ball or the hand); the ball is then left to physics."""
+    movable_object(s, req.handle)
+    pos = bounded(req.position, MAX_COORD, "position", "m")
+    if req.orientation is None:
+        orn = s.world.pose(req.handle)[1]
+    else:
+        orn = np.asarray(req.orientation, dtype=float)
+        norm = float(np.linalg.norm(orn))
+        if not 1e-6 < norm < 1e6:
+            raise CommandError(
+                "invalid_argument", "orientation must be a non-zero quaternion", "orientation"
+            )
+        orn = orn / norm
+    s.set_object_pose(req.handle, pos, orn)
+    return _pose(s, req.handle)
+
+
+@command("get_object_velocity", HandleRequest, Twist)
+def get_object_velocity(s: Service, req: HandleRequest) -> Twist:
+    """World linear and angular velocity of any object."""
+    readable_object(s, req.handle)
+    return _twist(s, req.handle)
+
+
+class SetTwistRequest(Request):
+    handle: Handle
+    linear: Vec3 = Field(description="world, m/s")
+    angular: Vec3 | None = Field(None, description="world, rad/s; zero if omitted")
+
+
+@command("set_object_velocity", SetTwistRequest, Twist, control=True)
+def set_object_velocity(s: Service, req: SetTwistRequest) -> Twist:
+    """Set a free body's velocity; on the ball this launches it (a manual throw)."""
+    movable_object(s, req.handle)
+    lin = bounded(req.linear, MAX_SPEED, "linear", "m/s")
+    ang = bounded(req.angular or [0.0, 0.0, 0.0], MAX_SPEED, "angular", "rad/s")
+    s.set_object_velocity(req.handle, lin, ang)
+    return _twist(s, req.handle)
