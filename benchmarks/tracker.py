@@ -16,7 +16,7 @@ import time
 
 from catchsim_server.scene import Scene, load_scene
 from catchsim_server.service import Service
-from catchsim_server.tracker_render import detect, render_scene
+from catchsim_server.tracker.render import detect, render_scene
 
 TARGET_REAL_TIME = 3.0
 RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
@@ -48,7 +48,7 @@ def frame_costs(width: int, height: int, frames: int) -> tuple[float, float]:
 def real_time_factor(scene: Scene, seconds: float) -> float:
     """Simulated seconds per wall second over back-to-back seeded throws."""
     service = Service(scene, seed=1)
-    service.state = "running"
+    service.start()
     steps = int(round(seconds / scene.physics.control_dt))
     start = time.perf_counter()
     done = 0

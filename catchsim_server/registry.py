@@ -3,7 +3,9 @@
 A :class:`Command` is a name, a request model, a response model and a handler taking the
 service. Transports never see handlers: they hand raw JSON bytes and call metadata (token,
 client id) to :func:`prepare`, which authenticates, bounds the size, parses and validates,
-and have the returned call run on the service loop's thread, where both of them prepare too.
+and have the returned call run by :mod:`catchsim_server.dispatch` on the service loop's
+thread. The command modules (:mod:`catchsim_server.commands`) import this one to register;
+this module imports none of them, nor the service.
 """
 
 from __future__ import annotations
@@ -11,14 +13,10 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
 
 from catchsim_server.errors import CommandError
-
-if TYPE_CHECKING:
-    from catchsim_server.service import Service
 
 MAX_PAYLOAD_BYTES = 1 << 20
 """Largest request accepted, bytes; larger ones are refused before parsing."""
@@ -53,7 +51,10 @@ class Response(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-Handler = Callable[["Service", Any], BaseModel]
+Handler = Callable[..., BaseModel]
+"""``handler(service, request)``, or ``handler(service, request, caller)`` for commands that
+need the caller's client id (the lease's own commands); the service is a
+:class:`~catchsim_server.service.Service`."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,7 @@ class Command:
     safe: bool
     summary: str
     description: str
+    takes_caller: bool
 
     @property
     def body_required(self) -> bool:
@@ -86,18 +88,6 @@ class Command:
 
 
 REGISTRY: dict[str, Command] = {}
-
-BUILTIN_COMMAND_MODULES = ("catchsim_server.commands", "catchsim_server.commands_perception")
-"""Modules whose import registers the server's commands."""
-
-
-def load_builtin_commands() -> dict[str, Command]:
-    """Import the built-in command modules (once) and return the registry."""
-    import importlib
-
-    for module in BUILTIN_COMMAND_MODULES:
-        importlib.import_module(module)
-    return REGISTRY
 
 
 def command(
@@ -123,8 +113,17 @@ def command(
             raise ValueError(f"command '{name}' registered twice")
         doc = inspect.cleandoc(handler.__doc__ or "")
         summary, _, description = doc.partition("\n")
+        takes_caller = "caller" in inspect.signature(handler).parameters
         REGISTRY[name] = Command(
-            name, request, response, handler, control, is_safe, summary, description.strip()
+            name,
+            request,
+            response,
+            handler,
+            control,
+            is_safe,
+            summary,
+            description.strip(),
+            takes_caller,
         )
         return handler
 

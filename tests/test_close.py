@@ -147,7 +147,6 @@ def test_a_script_that_never_closes_its_client_still_exits(sticky: EmbeddedServe
 
 
 def test_the_read_only_set_is_the_registry_s_non_control_commands() -> None:
-    from catchsim_server.registry import load_builtin_commands
+    from catchsim_server.dispatch import REGISTRY
 
-    registry = load_builtin_commands()
-    assert READ_ONLY_COMMANDS == {name for name, cmd in registry.items() if not cmd.control}
+    assert READ_ONLY_COMMANDS == {name for name, cmd in REGISTRY.items() if not cmd.control}

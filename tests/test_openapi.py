@@ -19,11 +19,11 @@ from test_bad_input import raw_call  # the raw-bytes call over either transport
 from catchsim_client.client import Client
 from catchsim_client.embedded import EmbeddedServer
 from catchsim_server.api_examples import EXAMPLES
+from catchsim_server.dispatch import REGISTRY
 from catchsim_server.errors import HTTP_STATUS
-from catchsim_server.registry import REGISTRY, Command, load_builtin_commands
+from catchsim_server.registry import Command
 from catchsim_server.transports.http import ErrorBody
 
-load_builtin_commands()
 CLIENT = {"x-catchsim-client": "tester"}  # the fixtures' client id: GETs could use its lease
 
 
