@@ -158,6 +158,24 @@ def validation_error(exc: ValidationError) -> CommandError:
     return CommandError("invalid_argument", f"{field or 'request'}: {err['msg']}", field)
 
 
+def authenticate(presented: str | None, token: str | None) -> None:
+    """Refuse (``unauthenticated``) unless ``presented`` is the server's ``token`` (None:
+    no token needed). Every transport's entry point calls this, commands and streams alike."""
+    if token is not None and presented != token:
+        why = "missing" if presented is None else "wrong"
+        raise CommandError("unauthenticated", f"the server needs a token; the one given is {why}")
+
+
+def check_size(size: int, known: bool = True) -> None:
+    """Refuse a payload over :data:`MAX_PAYLOAD_BYTES`; ``known=False`` for a body still
+    being read (its size so far is already over)."""
+    if size > MAX_PAYLOAD_BYTES:
+        what = f"payload of {size} bytes" if known else "payload"
+        raise CommandError(
+            "invalid_argument", f"{what} exceeds the limit of {MAX_PAYLOAD_BYTES} bytes"
+        )
+
+
 def prepare(name: str, raw: bytes, meta: CallMeta, token: str | None) -> PreparedCall:
     """Check the token, the size and the JSON of a call.
 
@@ -177,17 +195,11 @@ def prepare(name: str, raw: bytes, meta: CallMeta, token: str | None) -> Prepare
     CommandError
         ``unauthenticated``, ``not_found`` (no such command) or ``invalid_argument``.
     """
-    if token is not None and meta.token != token:
-        why = "missing" if meta.token is None else "wrong"
-        raise CommandError("unauthenticated", f"the server needs a token; the one given is {why}")
+    authenticate(meta.token, token)
     cmd = REGISTRY.get(name)
     if cmd is None:
         raise CommandError("not_found", f"no command '{name}'", "command")
-    if len(raw) > MAX_PAYLOAD_BYTES:
-        raise CommandError(
-            "invalid_argument",
-            f"payload of {len(raw)} bytes exceeds the limit of {MAX_PAYLOAD_BYTES}",
-        )
+    check_size(len(raw))
     try:
         request = cmd.request.model_validate_json(raw or b"{}")
     except ValidationError as exc:

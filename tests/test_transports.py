@@ -160,3 +160,31 @@ def test_state_stream_over_both_transports(client: Client) -> None:
         assert str(client.handle("ball")) in got[-1]["objects"]
     finally:
         unsubscribe()
+
+
+def test_every_command_has_a_client_method_that_sends_it() -> None:
+    """One client method per registry command: the table names them all, and each method's
+    body sends its command (so a renamed command cannot leave a method calling the old one)."""
+    import inspect
+
+    from catchsim_client.client import COMMAND_METHODS, Client
+
+    assert set(COMMAND_METHODS) == set(REGISTRY)
+    for command, method in COMMAND_METHODS.items():
+        assert f'"{command}"' in inspect.getsource(getattr(Client, method)), (command, method)
+
+
+def test_the_client_s_perception_and_lease_methods_answer(zclient) -> None:
+    zclient.reset(seed=4)
+    zclient.start()
+    thrown = zclient.throw()
+    assert thrown["release_time"] > thrown["start_time"]
+    zclient.step(n=30)
+    assert zclient.lease()["holder"] == "tester"
+    assert zclient.tracker_samples()["samples"]
+    assert zclient.ground_truth()["phase"] in ("phase_a", "flight")
+    image = zclient.camera_image(depth=False)
+    assert image["width"] > 0 and image["depth"] is None
+    assert zclient.release_control()["holder"] is None
+    assert zclient.acquire_control()["holder"] == "tester"
+    zclient.stop()

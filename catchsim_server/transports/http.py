@@ -32,10 +32,11 @@ from starlette.types import Receive, Scope, Send
 from catchsim_server import __version__, api_examples
 from catchsim_server.errors import HTTP_STATUS, CommandError, ErrorCode
 from catchsim_server.registry import (
-    MAX_PAYLOAD_BYTES,
     REGISTRY,
     CallMeta,
     Command,
+    authenticate,
+    check_size,
     prepare,
     validation_error,
 )
@@ -148,11 +149,8 @@ class CommandRoutes:
 
 async def _read_body(headers: Headers, receive: Receive) -> bytes:
     declared = headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > MAX_PAYLOAD_BYTES:
-        raise CommandError(
-            "invalid_argument",
-            f"payload of {declared} bytes exceeds the limit of {MAX_PAYLOAD_BYTES}",
-        )
+    if declared is not None and declared.isdigit():
+        check_size(int(declared))
     chunks, size = [], 0
     while True:
         message = await receive()
@@ -160,10 +158,7 @@ async def _read_body(headers: Headers, receive: Receive) -> bytes:
             raise ClientDisconnect
         chunk = message.get("body", b"")
         size += len(chunk)
-        if size > MAX_PAYLOAD_BYTES:
-            raise CommandError(
-                "invalid_argument", f"payload exceeds the limit of {MAX_PAYLOAD_BYTES} bytes"
-            )
+        check_size(size, known=False)
         chunks.append(chunk)
         if not message.get("more_body", False):
             return b"".join(chunks)
@@ -227,7 +222,9 @@ def create_app(runner: ServiceLoop) -> CommandRoutes:
     @app.websocket("/v1/stream")
     async def stream(ws: WebSocket) -> None:
         token = _token(ws.headers.get("authorization")) or ws.query_params.get("token")
-        if service.token is not None and token != service.token:
+        try:
+            authenticate(token, service.token)
+        except CommandError:
             await ws.close(code=4401, reason="unauthenticated")
             return
         await ws.accept()

@@ -37,6 +37,34 @@ READ_ONLY_COMMANDS = frozenset(
 """Commands that never take the control lease (the registry's non-control ones); any other
 command, known or not, may have taken it."""
 
+COMMAND_METHODS = {
+    "info": "info",
+    "get_object_handle": "handle",
+    "start": "start",
+    "stop": "stop",
+    "pause": "pause",
+    "reset": "reset",
+    "set_synchronous": "set_synchronous",
+    "step": "step",
+    "get_object_pose": "pose",
+    "set_object_pose": "set_pose",
+    "get_object_velocity": "velocity",
+    "set_object_velocity": "set_velocity",
+    "get_joint_state": "joint_state",
+    "set_joint_targets": "set_joint_targets",
+    "set_signal": "set_signal",
+    "get_signal": "get_signal",
+    "clear_signal": "clear_signal",
+    "acquire_control": "acquire_control",
+    "release_control": "release_control",
+    "get_lease": "lease",
+    "throw": "throw",
+    "get_tracker_samples": "tracker_samples",
+    "get_camera_image": "camera_image",
+    "get_ground_truth": "ground_truth",
+}
+"""The :class:`Client` method of each registry command (tests hold it to the registry)."""
+
 CLOSE_TIMEOUT = 2.0
 """Longest wait (s) for the ``release_control`` sent on close, so closing against a server
 that is gone or stuck does not take the wire's full timeout."""
@@ -202,6 +230,47 @@ class Client:
 
     def clear_signal(self, name: str) -> dict[str, Any]:
         return self.call("clear_signal", name=name)
+
+    # control lease ------------------------------------------------------------------------
+    def acquire_control(self) -> dict[str, Any]:
+        """Take (or renew) the control lease: ``holder``, ``expires_in`` (s)."""
+        return self.call("acquire_control")
+
+    def release_control(self) -> dict[str, Any]:
+        """Give the control lease up (if this client holds it)."""
+        return self.call("release_control")
+
+    def lease(self) -> dict[str, Any]:
+        """Who holds the control lease and for how long (s)."""
+        return self.call("get_lease")
+
+    # throws and perception ----------------------------------------------------------------
+    def throw(
+        self,
+        seed: int | None = None,
+        position: Sequence[float] | None = None,
+        velocity: Sequence[float] | None = None,
+    ) -> dict[str, Any]:
+        """Start a throw: by ``seed``, the next of the server's seed stream (no argument), or
+        an explicit release state (``position`` m and ``velocity`` m/s, world)."""
+        release = None
+        if position is not None or velocity is not None:
+            if position is None or velocity is None:
+                raise ValueError("an explicit release needs both position and velocity")
+            release = {"position": list(position), "velocity": list(velocity)}
+        return self.call("throw", seed=seed, release=release)
+
+    def tracker_samples(self, since_step: int = 0) -> dict[str, Any]:
+        """Tracker samples reported at ``since_step`` or later, and the current step."""
+        return self.call("get_tracker_samples", since_step=since_step)
+
+    def camera_image(self, name: str | None = None, depth: bool = True) -> dict[str, Any]:
+        """The scene camera's RGB (base64 PNG) and depth (base64 float32, m), rendered now."""
+        return self.call("get_camera_image", name=name, depth=depth)
+
+    def ground_truth(self) -> dict[str, Any]:
+        """True ball and hand state, phase and throw (where the scene allows it)."""
+        return self.call("get_ground_truth")
 
     # streams ------------------------------------------------------------------------------
     def subscribe_state(self, callback: StateCallback) -> Callable[[], None]:
