@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from pydantic import BaseModel
+
 import catchsim_server.commands  # noqa: F401  (importing it fills the registry)
 from catchsim_server.api_examples import EXAMPLES
 from catchsim_server.registry import REGISTRY
@@ -36,7 +38,7 @@ def _type(schema: dict[str, Any], defs: dict[str, Any]) -> str:
     }.get(kind, kind)
 
 
-def _fields(model: type) -> list[str]:
+def _fields(model: type[BaseModel]) -> list[str]:
     schema = model.model_json_schema()
     defs = schema.get("$defs", {})
     required = set(schema.get("required", []))

@@ -93,6 +93,7 @@ class CatchTask:
         world = self.world
         if self.phase == "phase_a":
             throw = self.throw
+            assert throw is not None, "phase A plays a throw"
             tau = t - self.t0
             if tau < throw.release_time:
                 pos, vel, _ = throw.hand_state(tau)

@@ -58,7 +58,7 @@ class ThrowDistribution(BaseModel):
         (0.5, 1.2), description="time from release until the ball reaches z = 0, s"
     )
     aim_center: Vec3 = Field(
-        (0.35, 0.0, 1.1), description="centre of the aim sphere (arm's reachable space), m"
+        [0.35, 0.0, 1.1], description="centre of the aim sphere (arm's reachable space), m"
     )
     aim_radius: float = Field(0.45, gt=0, description="radius of the aim sphere, m")
     outside_fraction: float = Field(

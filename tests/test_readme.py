@@ -61,6 +61,7 @@ def test_the_readme_has_the_snippets_this_test_runs() -> None:
     assert any("simxStart(" in b for b in python)
 
 
+@pytest.mark.slow
 def test_every_python_block_runs_to_its_end(readme_server: EmbeddedServer, tmp_path) -> None:
     for k, block in enumerate(_blocks("python")):
         script = tmp_path / f"snippet{k}.py"

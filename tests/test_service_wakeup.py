@@ -14,6 +14,7 @@ from catchsim_client.wire import RemoteError
 
 
 @pytest.mark.parametrize("busy_poll", ["0", "0.002"])
+@pytest.mark.slow
 def test_calls_across_transports_and_idle_gaps_are_all_served(busy_poll: str) -> None:
     """Each gap leaves the loop in another state: polling after a call (a zenoh query must
     be polled, an HTTP request served between polls), or blocked with the watcher thread

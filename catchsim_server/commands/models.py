@@ -70,9 +70,9 @@ class JointTargets(Request):
 
     @model_validator(mode="after")
     def _one_kind(self) -> JointTargets:
-        if (self.positions is None) == (self.velocities is None):
-            raise ValueError("give exactly one of positions or velocities")
         values = self.positions if self.positions is not None else self.velocities
+        if values is None or (self.positions is not None and self.velocities is not None):
+            raise ValueError("give exactly one of positions or velocities")
         if len(values) != len(self.handles):
             raise ValueError(f"{len(values)} values for {len(self.handles)} handles")
         if len(set(self.handles)) != len(self.handles):

@@ -138,7 +138,7 @@ class PinholeCamera:
         self.projection_list = gl_list(self.projection)
         self.eye_to_world = np.linalg.inv(self.view)
         self.position = np.asarray(config.position, dtype=float)
-        self.axis = -self.eye_to_world[:3, 2]
+        self.axis: FloatArray = np.asarray(-self.eye_to_world[:3, 2], dtype=np.float64)
         """Unit optical axis in the world frame."""
         self.intrinsics = Intrinsics(
             width=self.width,

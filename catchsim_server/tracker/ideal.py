@@ -204,7 +204,7 @@ def ideal_track(
         vel = causal_slope(pos, dt, window)
     hand_mask, ball_mask = in_hand[:, None], ~in_hand[:, None]
     return TrackerSamples(
-        t=t + t0,
+        t=np.asarray(t + t0, dtype=np.float64),
         step=k_index + start_step,
         hand=np.where(hand_mask, pos, np.nan),
         hand_velocity=np.where(hand_mask, vel, np.nan),

@@ -77,7 +77,14 @@ from numpy.typing import NDArray
 from catchsim_server.scene import Scene
 from catchsim_server.tracker.camera import PinholeCamera
 from catchsim_server.tracker.noise import camera_rotation, depth_noise_world, snr_sigma
-from catchsim_server.tracker.render import CameraWorld, Detection, detect, occluded, render_scene
+from catchsim_server.tracker.render import (
+    CameraWorld,
+    Detection,
+    Frame,
+    detect,
+    occluded,
+    render_scene,
+)
 from catchsim_server.world import World
 
 FloatArray = NDArray[np.float64]
@@ -168,7 +175,7 @@ class Tracker:
         self.next_frame = 0
         self.history: deque[dict[str, Any]] = deque(maxlen=HISTORY_SAMPLES)
         self.truth: deque[dict[str, Any]] = deque(maxlen=TRUTH_FRAMES)
-        self.last_frame = None
+        self.last_frame: Frame | None = None
         self._delayed: deque[dict[str, Any]] = deque()
         self._ready: list[dict[str, Any]] = []
 
@@ -246,17 +253,22 @@ class Tracker:
         return self._render() if self.renderer is not None else self._ideal(truth)
 
     def _render(self) -> dict[str, FloatArray | None]:
-        frame = self.renderer.render()
+        renderer = self.renderer
+        assert renderer is not None, "render mode has a renderer"
+        frame = renderer.render()
         self.last_frame = frame
         out: dict[str, FloatArray | None] = {}
         for name, body in self.bodies.items():
-            out[name] = self._deproject(name, body, detect(frame, self.renderer.copies[body]))
+            found = detect(frame, renderer.copies[body])
+            out[name] = self._deproject(renderer, name, body, found)
         return out
 
-    def _deproject(self, name: str, body: int, found: Detection | None) -> FloatArray | None:
+    def _deproject(
+        self, renderer: CameraWorld, name: str, body: int, found: Detection | None
+    ) -> FloatArray | None:
         if found is None or found.truncated:
             return None
-        depth = found.z_min + self.renderer.support(body, self.camera.axis)
+        depth = found.z_min + renderer.support(body, self.camera.axis)
         point = self.camera.deproject(found.u, found.v, depth)
         if name == "hand":
             point = point - self.world.hand_offset

@@ -238,7 +238,8 @@ def create_app(runner: ServiceLoop) -> CommandRoutes:
         finally:
             hub.readers.discard(q)
 
-    app.openapi = lambda: _openapi(app, secured=service.token is not None)
+    # FastAPI's documented way to supply a hand-built schema
+    app.openapi = lambda: _openapi(app, secured=service.token is not None)  # type: ignore[method-assign]
     return CommandRoutes(runner, app)
 
 

@@ -18,6 +18,7 @@ more than the step it carries.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import threading
@@ -68,7 +69,8 @@ class _Publisher:
         self.publisher = publisher
 
     def wants(self) -> bool:
-        return self.publisher.matching_status.matching
+        # the stub says bool; zenoh 1.x returns a MatchingStatus
+        return self.publisher.matching_status.matching  # type: ignore[attr-defined]
 
     def send(self, state: str) -> None:
         self.publisher.put(state)
@@ -112,7 +114,7 @@ class ZenohTransport:
         runner.add_source(self)
 
     def _publish_sample(self, sample: dict[str, Any]) -> None:
-        if self._tracker.matching_status.matching:
+        if self._tracker.matching_status.matching:  # type: ignore[attr-defined]
             self._tracker.put(json.dumps(sample, separators=(",", ":")))
 
     def poll(self) -> None:
@@ -134,7 +136,7 @@ class ZenohTransport:
                 return
             self._watching.clear()
             try:
-                self.runner.hand_over(lambda query=query: self._serve(query))
+                self.runner.hand_over(functools.partial(self._serve, query))
             except RuntimeError:  # the loop has ended without closing the transport
                 query.drop()
                 return
