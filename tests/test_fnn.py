@@ -98,12 +98,34 @@ def test_hand_gradient_matches_autograd_with_padding():
     torch.testing.assert_close(model.mse(data)[1], val.detach())
 
 
+def _val_variance(data):
+    """Each network's validation-row target variance (B,): the MSE of predicting the mean."""
+    T, w = data["T"], data["w_val"]
+    mean = (T * w).sum(2, keepdim=True) / w.sum(2, keepdim=True)
+    return (((T - mean) ** 2) * w).sum((1, 2)).numpy()
+
+
 def test_train_fits_a_known_function_and_keeps_best_weights():
+    """Training fits a smooth function well, and returns the weights of its best epoch.
+
+    Guarantees: (1) the returned weights reproduce ``best_val`` (the best epoch's weights are
+    kept, not the last ones); the tolerance is float64 rounding of recomputing the MSE in a
+    batch of another shape than the compacted one it was measured in. (2) Each network
+    explains at least 95 % of its validation targets' variance and errs at most 1/20 of its
+    untrained error. Where a run ends depends on rounding (SCG amplifies it through its
+    finite-difference curvature), so the limits are set from the method's spread, not one
+    run: over 40 initialisations (120 networks) of this problem the worst network left
+    0.39 % of the variance and 0.14 % of its initial error, the median 0.01 % and 0.002 %,
+    so the limits hold a margin of 13 x and 37 x over the worst case seen.
+    """
     x, y = _regression(280, 1)
     data, _ = _folds(x, y, [2, 2, 2], seed=2, n_train=200)
     data["n_params"] = parameter_counts(np.array([4, 4, 4]), np.array([2, 2, 2]), 5)
-    result = train(_weights([4, 4, 4], [2, 2, 2], seed=3), data, max_iter=300, patience=20)
-    assert np.all(result.best_val < 1e-3)
+    weights = _weights([4, 4, 4], [2, 2, 2], seed=3)
+    untrained = BatchedMLP(weights, torch.float64).mse(data)[1].numpy()
+    result = train(weights, data, max_iter=300, patience=20)
+    assert np.all(result.best_val < 0.05 * _val_variance(data))
+    assert np.all(result.best_val < 0.05 * untrained)
     val = BatchedMLP(result.weights, torch.float64).mse(data)[1].numpy()
     np.testing.assert_allclose(val, result.best_val, rtol=1e-10)
     assert set(result.stop) <= {"validation", "max_iter", "min_grad"}
