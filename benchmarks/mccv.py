@@ -21,16 +21,11 @@ import numpy as np
 import torch
 
 from catchsim_client.dataset import anticipation_arrays, generate
+from catchsim_client.predictors.batching import batch_data, parameter_counts, select_data
 from catchsim_client.predictors.fnn import MinMax, flatten_inputs
+from catchsim_client.predictors.init import nguyen_widrow
 from catchsim_client.predictors.mccv import run_mccv
-from catchsim_client.predictors.training import (
-    TrainResult,
-    batch_data,
-    nguyen_widrow,
-    parameter_counts,
-    select_data,
-    train,
-)
+from catchsim_client.predictors.trainer import TrainResult, train
 
 
 def subset_data(

@@ -4,19 +4,15 @@ import numpy as np
 import pytest
 import torch
 
+from catchsim_client.predictors.batched_mlp import BatchedMLP
+from catchsim_client.predictors.batching import batch_data, parameter_counts, select_data
 from catchsim_client.predictors.fnn import ARCHETYPES, MinMax, NumpyFNN, flatten_inputs
+from catchsim_client.predictors.init import nguyen_widrow
 from catchsim_client.predictors.mccv import release_errors, run_mccv
+from catchsim_client.predictors.mlp_line import MLPLine
 from catchsim_client.predictors.model_io import load_model, save_model
 from catchsim_client.predictors.scg import BatchedSCG
-from catchsim_client.predictors.training import (
-    BatchedMLP,
-    MLPLine,
-    batch_data,
-    nguyen_widrow,
-    parameter_counts,
-    select_data,
-    train,
-)
+from catchsim_client.predictors.trainer import train
 
 
 def test_minmax_maps_training_range_to_unit_interval():
@@ -250,3 +246,24 @@ def test_line_search_shortcut_matches_plain_per_network_training():
     val = torch.stack([_plain_loss(full, b, plain, "val") for b in range(2)]).detach()
     torch.testing.assert_close(line.val, val, rtol=1e-5, atol=1e-9)
     torch.testing.assert_close(line.val, fast.mse(data)[1], rtol=1e-9, atol=1e-12)
+
+
+def test_model_cache_key_covers_every_trainer_module():
+    # A module the sweep imports but the cache key leaves out would let a changed trainer
+    # reuse models trained by the old one.
+    import ast
+    from pathlib import Path
+
+    from catchsim_client import predictors
+    from catchsim_client.experiments.common import TRAINER_MODULES
+
+    folder = Path(predictors.__file__).parent
+    seen, todo = set(), ["mccv"]
+    while todo:
+        name = todo.pop()
+        seen.add(name)
+        tree = ast.parse((folder / f"{name}.py").read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module not in seen:
+                todo.append(node.module)
+    assert seen <= set(TRAINER_MODULES)

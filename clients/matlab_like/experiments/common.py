@@ -209,7 +209,7 @@ def _key(params: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-TRAINER_MODULES = ("fnn", "mccv", "scg", "training")
+TRAINER_MODULES = ("fnn", "mccv", "scg", "init", "batching", "batched_mlp", "mlp_line", "trainer")
 """Modules of :mod:`catchsim_client.predictors` whose source is part of a model's cache key:
 a change to them can change the trained networks, if only by rounding."""
 

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from .batching import Data, batch_data, parameter_counts, select_data
 from .fnn import (
     ARCHETYPES,
     OUTPUT_NAMES,
@@ -38,15 +39,8 @@ from .fnn import (
     Subnet,
     flatten_inputs,
 )
-from .training import (
-    Data,
-    TrainResult,
-    batch_data,
-    nguyen_widrow,
-    parameter_counts,
-    select_data,
-    train,
-)
+from .init import nguyen_widrow
+from .trainer import TrainResult, train
 
 
 def data_hash(X: NDArray, Y: NDArray) -> str:
@@ -205,7 +199,7 @@ def run_mccv(
     folds : int
         K, the number of random splits.
     max_iter, patience, optimizer
-        See :func:`.training.train`.
+        See :func:`.trainer.train`.
     seed : int
         Fixes the splits and the initial weights.
     train_fraction : float

@@ -35,7 +35,7 @@ class Line(Protocol):
 
     ``step`` is per problem, shape (B,). SCG only ever needs the loss and gradient at one
     step, the directional derivative at another, and to move; a problem that can evaluate
-    along a fixed direction cheaply (see :class:`.training.MLPLine`) implements this.
+    along a fixed direction cheaply (see :class:`.mlp_line.MLPLine`) implements this.
     """
 
     def set_direction(self, direction: list[Tensor]) -> None:
