@@ -11,11 +11,13 @@ case of a catching controller that re-plans continuously.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections.abc import Callable
 
 import numpy as np
+from machine import cpu_name
 
 from catchsim_client.control.dmp import DMP, DMPStepper, FinalVelocityDMP
 from catchsim_client.control.min_jerk import min_jerk
@@ -73,7 +75,10 @@ def main() -> None:
     rows.append(("DMP step, one substep per step", min(costs), statistics.median(costs), False))
 
     period_us = dt * 1e6
-    print(f"6-D DMP, control step {dt * 1e3:g} ms, {args.repeat} runs of {round(1 / dt)} steps")
+    print(
+        f"6-D DMP, control step {dt * 1e3:g} ms, {args.repeat} runs of {round(1 / dt)} steps; "
+        f"{cpu_name()}, load average {os.getloadavg()[0]:.1f}"
+    )
     print(f"| {'what':<44} | {'best us':>7} | {'median':>7} | {'of period':>9} | {'target':>8} |")
     print(f"|{'-' * 46}|{'-' * 9}|{'-' * 9}|{'-' * 11}|{'-' * 10}|")
     for what, best, median, judged in rows:

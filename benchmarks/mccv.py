@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
+from machine import cpu_name
 
 from catchsim_client.dataset import anticipation_arrays, generate
 from catchsim_client.predictors.batching import batch_data, parameter_counts, select_data
@@ -237,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     width = max(len(r[0]) for r in rows)
     value_width = max(len(r[1]) for r in rows)
+    print(f"measured on {cpu_name()}")
     print(f"{'figure':<{width}}  {'measured':<{value_width}}  target")
     for name, value, target in rows:
         print(f"{name:<{width}}  {value:<{value_width}}  {target}")
