@@ -43,7 +43,7 @@ class CatchTask:
         self.world = world
         self.scene = scene
         self.seed = seed
-        self.rule = CatchRule(scene.catch.radius, scene.ball.radius)
+        self.rule = CatchRule.from_scene(scene)
         self.throw_count = 0
         self.throw: Throw | None = None
         self.throw_id = 0

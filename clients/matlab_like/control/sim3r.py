@@ -1,7 +1,7 @@
 """The kinematic catching simulation of the 3R arm (dissertation section 3.4), no server.
 
-One trial, on the throw clock (t = 0 at the start of phase A, 100 Hz ticks
-``t_k = k dt``), until the true ball reaches the floor:
+The kinematic twin of the served ``catch_3r`` scene. One trial, on the throw clock
+(t = 0 at the start of phase A, 100 Hz ticks ``t_k = k dt``), until the catch or the floor:
 
 1. the observations with time ``<= t_k`` are handed to the strategy, which returns a
    predicted flight or None;
@@ -10,10 +10,13 @@ One trial, on the throw clock (t = 0 at the start of phase A, 100 Hz ticks
    point, or stays if it never had one;
 3. one :func:`~catchsim_client.control.ik.ik_step` toward the catch point (it stands still
    within 2 mm);
-4. over the tick, the ball (true parabola) and the end-effector (joints interpolated
-   linearly, i.e. constant joint velocity over the tick) are compared every
-   ``dt / substeps``; the ball is caught the first time it is within ``catch_radius``
-   during its flight.
+4. the tick is cut into ``substeps`` steps (the scene's physics steps, 2.5 ms) and the
+   server's catch rule, :class:`catchsim_server.catching.CatchRule` with the scene's catch
+   and ball radii, judges each step of flight as the server does: the segment the true
+   ball (parabola) swept during the step against the end-effector after it (joints
+   interpolated linearly, i.e. constant joint velocity over the tick). As on the server,
+   the first step judged is the one after the release step, and the trial ends at
+   ``catch`` or at ``floor`` (ball centre at or below one ball radius).
 """
 
 from __future__ import annotations
@@ -30,10 +33,17 @@ from catchsim_client.control.catch_point import SAMPLE_DT, select_catch_point
 from catchsim_client.control.ik import STOP_TOLERANCE, ik_step
 from catchsim_client.control.strategies import Strategy
 from catchsim_client.control.trial import Trial
+from catchsim_server.catching import CatchRule
+from catchsim_server.scene import load_scene
 
-CONTROL_DT = 0.01
-CATCH_RADIUS = 0.05
-SUBSTEPS = 10
+_SCENE = load_scene("catch_3r")
+CATCH_RULE = CatchRule.from_scene(_SCENE)
+"""The served scene's catch rule: ``catch.radius`` (5 cm) and ``ball.radius`` (3.5 cm)."""
+CATCH_RADIUS = CATCH_RULE.radius
+BALL_RADIUS = CATCH_RULE.ball_radius
+CONTROL_DT = _SCENE.physics.control_dt
+SUBSTEPS = _SCENE.physics.substeps
+"""Rule checks per tick: the scene's physics steps per control step (4)."""
 
 
 @dataclass(frozen=True)
@@ -43,16 +53,19 @@ class TrialResult:
     Parameters
     ----------
     success : bool
-        The ball came within the catch radius before the floor.
+        The rule's outcome was ``catch`` (not ``floor``).
     min_distance : float, m
-        Closest ball to end-effector distance during the flight (up to the catch).
+        Closest ball-segment to end-effector distance of the steps judged (up to the
+        outcome).
     catch_time : float, s
     start_time : float, s
         First tick at which the arm moved.
-    release_time, floor_time : float, s
+    release_time : float, s
+    floor_time : float, s
+        Time the true ball centre comes down to one ball radius (the rule's floor).
     t : ndarray, shape (K + 1,), s
-        Start times of the K simulated ticks, then the end of the last one (the catch
-        time or the floor time).
+        Start times of the K simulated ticks, then the time of the outcome (the catch
+        time or the physics step of the floor).
     q : ndarray, shape (K + 1, 3), rad
         Joint angles at ``t``.
     ee : ndarray, shape (K + 1, 3), m
@@ -80,6 +93,7 @@ def simulate_trial(
     q0: ArrayLike | None = None,
     dt: float = CONTROL_DT,
     catch_radius: float = CATCH_RADIUS,
+    ball_radius: float = BALL_RADIUS,
     qdot_max: ArrayLike | None = None,
     tol: float = STOP_TOLERANCE,
     sample_dt: float = SAMPLE_DT,
@@ -100,6 +114,10 @@ def simulate_trial(
     dt : float, s
         Control period.
     catch_radius : float, m
+        Catch radius of the rule (the scene's by default).
+    ball_radius : float, m
+        Floor height of the ball centre (the scene's ball radius by default; 0 for a
+        point ball).
     qdot_max : float or array_like, shape (3,), rad/s, optional
         Joint speed limits; the arm's own by default.
     tol : float, m
@@ -107,7 +125,7 @@ def simulate_trial(
     sample_dt : float, s
         Trajectory sampling of the catch-point search.
     substeps : int
-        Distance checks per tick.
+        Rule checks per tick (the scene's physics steps per control step by default).
 
     Returns
     -------
@@ -115,9 +133,14 @@ def simulate_trial(
     """
     arm = Arm3R() if arm is None else arm
     q = arm.best_manipulability_posture() if q0 is None else np.asarray(q0, dtype=float)
-    t_release, t_floor = trial.release_time, trial.floor_time
-    n_ticks = int(np.ceil(t_floor / dt - 1e-9))
-    frac = np.linspace(0.0, 1.0, substeps + 1)
+    rule = CatchRule(catch_radius, ball_radius)
+    t_release = trial.release_time
+    t_floor = trial.truth.time_at_height(ball_radius)
+    # the floor step lies in tick ceil(t_floor / dt) - 1 up to rounding; the loop ends there
+    n_ticks = int(np.ceil(t_floor / dt)) + 1
+    steps = np.arange(substeps + 1)
+    frac = steps / substeps
+    h = dt / substeps
 
     qs, times, targets = [q], [0.0], []
     last_target: NDArray[np.float64] | None = None
@@ -140,23 +163,25 @@ def simulate_trial(
         if np.isnan(start_time) and not np.array_equal(q_next, q):
             start_time = t
 
-        ts = t + dt * frac
-        in_flight = (ts >= t_release) & (ts <= t_floor)
-        if np.any(in_flight):
-            ts, f = ts[in_flight], frac[in_flight]
+        # physics instants of the tick on the throw clock, as the server counts them
+        ts = (k * substeps + steps) * h
+        judged = ts[:-1] >= t_release
+        if np.any(judged):
+            first = int(np.argmax(judged))
+            f = frac[first + 1 :]
             hand = arm.forward(q + f[:, None] * (q_next - q))
-            dist = np.linalg.norm(trial.truth.position(ts) - hand, axis=-1)
-            hit = np.flatnonzero(dist <= catch_radius)
-            if hit.size:
-                catch_time = float(ts[hit[0]])
-                min_distance = min(min_distance, float(dist[: hit[0] + 1].min()))
-                qs.append(q + f[hit[0]] * (q_next - q))
-                times.append(catch_time)
+            i, outcome, distances = rule.first_outcome(trial.truth.position(ts[first:]), hand)
+            min_distance = min(min_distance, float(distances.min()))
+            if outcome is not None:
+                end_time = float(ts[first + 1 + i])
+                if outcome == "catch":
+                    catch_time = end_time
+                qs.append(q + f[i] * (q_next - q))
+                times.append(end_time)
                 break
-            min_distance = min(min_distance, float(dist.min()))
         q = q_next
         qs.append(q)
-        times.append(min(t + dt, t_floor))
+        times.append(t + dt)
 
     q_path = np.array(qs)
     return TrialResult(
