@@ -83,11 +83,12 @@ def test_twin_and_server_give_the_same_outcomes_on_the_same_throws(catch_3r: Cli
     6.5e-6 rad per tick under the links' weight. The loop reads the measured joints, so
     the paths drift apart: joints up to 0.065 rad apart, and the ball-to-hand distances at
     a common catch step 0.13 mm apart on average, over 1 mm in 4 of 285, 13 mm at most
-    (seed 242, where the nearest reachable point the oracle heads for moves by 1.2 cm). The twin started with q2 7e-4
-    rad low reproduces those numbers, so the first-tick lag is the main cause. An outcome
-    can flip only when the closest approach passes within about a millimetre of the 5 cm
-    radius; the allowance of 2 of 30 (outcomes, and catch steps one step apart) covers
-    such a throw under other float rounding. A clock or sampling error fails by far more:
+    (seed 242, where the nearest reachable point the oracle heads for moves by 1.2 cm).
+    The twin started with q2 7e-4 rad low reproduces seed 242's distance and the joint
+    gaps of seeds 8 and 33, so the first-tick lag is the main cause. An outcome can flip
+    only when the closest approach passes within about a millimetre of the 5 cm radius;
+    the allowance of 2 of 30 (outcomes, and catch steps one step apart) covers such a
+    throw under other float rounding. A clock or sampling error fails by far more:
     judging every 10 ms instead of every physics step moves 14 of the 28 catches by more
     than one step.
     """
@@ -181,7 +182,7 @@ def test_the_servers_hand_path_under_the_twins_rule_gives_the_servers_outcome(
     through the twin's rule; it must end on the server's step with the server's outcome
     and distance. The fine server runs ``catch_3r``'s physics: its events equal those of
     the ``catch_3r`` server for the same seeds. The twin's forward kinematics of the
-    measured joints gives the same hand to within 1e-7 m (measured: at most 4.4e-8 m,
+    measured joints gives the same hand to within 1e-7 m (measured: at most 4.5e-8 m,
     single-precision rounding in PyBullet's model of the URDF).
     """
     arm = Arm3R()
