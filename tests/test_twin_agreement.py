@@ -68,6 +68,7 @@ def test_the_twin_applies_the_served_scenes_catch_rule(catch_3r: Client) -> None
     assert CATCH_RULE.ball_radius == SCENE.ball.radius
 
 
+@pytest.mark.slow
 def test_twin_and_server_give_the_same_outcomes_on_the_same_throws(catch_3r: Client) -> None:
     """The oracle on 30 seeded throws, in the twin and closed loop over zenoh.
 
@@ -172,6 +173,7 @@ def _fine_trial(client: Client, seed: int, arm: Arm3R) -> dict:
     raise AssertionError(f"seed {seed}: no outcome in {MAX_STEPS} control steps")
 
 
+@pytest.mark.slow
 def test_the_servers_hand_path_under_the_twins_rule_gives_the_servers_outcome(
     catch_3r: Client, tmp_path: Path
 ) -> None:
