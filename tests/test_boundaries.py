@@ -18,7 +18,7 @@ from catchsim_server.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SERVER = ROOT / "catchsim_server"
-CLIENT = ROOT / "clients" / "matlab_like"
+CLIENT = ROOT / "clients" / "matlab_like" / "catchsim_client"
 
 
 def _module_name(path: Path, top: Path, package: str) -> str:
