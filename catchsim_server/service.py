@@ -25,7 +25,7 @@ from catchsim_server.scene import Scene
 from catchsim_server.task import CatchTask
 from catchsim_server.thrower import Throw
 from catchsim_server.tracker.pipeline import Tracker
-from catchsim_server.world import World
+from catchsim_server.world import IKSolution, World
 
 RunState = Literal["stopped", "running", "paused"]
 
@@ -79,6 +79,8 @@ class Observation:
 
     tracker: list[dict] = field(default_factory=list)
     events: list[dict] = field(default_factory=list)
+    ik: IKSolution | None = None
+    """The solved end-effector target, when ``step`` was given one."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,16 @@ class JointCommand:
     slots: list[int]
     values: np.ndarray
     kind: Literal["positions", "velocities"]
+
+
+@dataclass(frozen=True)
+class EndEffectorTarget:
+    """Where the catch-zone centre should go: ``position`` shape (3,), m, world;
+    ``approach`` shape (3,), non-zero, the ball's arriving direction (see
+    :meth:`World.solve_ik`), or None."""
+
+    position: np.ndarray
+    approach: np.ndarray | None = None
 
 
 class Service:
@@ -195,8 +207,29 @@ class Service:
             return self.world.set_joint_targets(command.values, None, command.slots)
         return self.world.set_joint_targets(None, command.values, command.slots)
 
-    def step(self, n: int, command: JointCommand | None = None) -> Observation:
-        """Apply ``command`` (optional), then run ``n`` control steps (synchronous mode).
+    def solve_ik(
+        self,
+        targets: np.ndarray,
+        seed: np.ndarray | None = None,
+        approach: np.ndarray | None = None,
+        tolerance: float = 1e-3,
+    ) -> list[IKSolution]:
+        """Joint positions for catch-zone targets, shape (k, 3), m; changes nothing
+        (see :meth:`World.solve_ik`)."""
+        return self.world.solve_ik(targets, seed, approach, tolerance)
+
+    def step(
+        self,
+        n: int,
+        command: JointCommand | None = None,
+        ee_target: EndEffectorTarget | None = None,
+    ) -> Observation:
+        """Apply ``command`` or ``ee_target`` (optional), then run ``n`` control steps
+        (synchronous mode).
+
+        An end-effector target is solved from the current posture and its joint positions
+        applied as position targets, reachable or not (the closest posture found); the
+        solution is returned in the observation's ``ik``.
 
         Raises
         ------
@@ -209,9 +242,21 @@ class Service:
             raise CommandError(
                 "failed_precondition", "step drives synchronous mode only; send set_synchronous"
             )
+        if command is not None and ee_target is not None:
+            raise CommandError(
+                "invalid_argument",
+                "give joint targets or an end-effector target, not both",
+                "ee_target",
+            )
         if command is not None:
             self.set_joint_targets(command)
-        return self.advance(n)
+        solution = None
+        if ee_target is not None:
+            solution = self.solve_ik(ee_target.position[None], None, ee_target.approach)[0]
+            self.world.set_joint_targets(solution.positions, None)
+        observation = self.advance(n)
+        observation.ik = solution
+        return observation
 
     def throw(self, throw: Throw | None = None) -> tuple[int, Throw]:
         """Start ``throw`` now (the next of the seed stream if None); return its id and it.

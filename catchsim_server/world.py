@@ -55,6 +55,38 @@ class JointLimits:
     max_effort: np.ndarray
 
 
+@dataclass(frozen=True)
+class IKSolution:
+    """One solved target of :meth:`World.solve_ik`.
+
+    ``positions`` has shape (n_joints,), rad, within the joint limits; ``residual`` is the
+    distance (m) from the target to the catch-zone centre at ``positions``, by forward
+    kinematics; ``approach_angle`` is the angle (rad) between the tool axis and the wanted
+    one, None when no approach was asked for.
+    """
+
+    positions: np.ndarray
+    residual: float
+    reachable: bool
+    iterations: int
+    approach_angle: float | None
+
+
+IK_MAX_ITERATIONS = 100
+"""Damped-least-squares iterations per start of one target."""
+IK_RESTARTS = 4
+"""Further starts tried for a target the seed did not reach (deterministic postures)."""
+IK_DAMPING = 0.02
+"""Damping of the least-squares step, m (a Levenberg-Marquardt constant)."""
+IK_MAX_STEP = 0.1
+"""Largest position error one iteration aims to remove, m (keeps the linearisation valid)."""
+IK_MAX_TURN = 0.2
+"""Largest tool-axis error one iteration aims to remove (a chord of the unit sphere)."""
+IK_CONVERGED = 1e-6
+"""Residual below which a target is solved, m, and joint step below which a start has
+stalled, rad."""
+
+
 class World:
     """The scene's bodies in a PyBullet DIRECT client.
 
@@ -168,6 +200,21 @@ class World:
             )
         self.ee = self._add("end_effector", "link", robot, by_link[cfg.end_effector_link])
         self.home = np.array(cfg.home, dtype=float)
+        # calculateJacobian takes every movable DOF, controlled or not
+        self._movable = [
+            j
+            for j in range(pb.getNumJoints(robot, physicsClientId=cid))
+            if pb.getJointInfo(robot, j, physicsClientId=cid)[2] != pb.JOINT_FIXED
+        ]
+        self._ik_columns = [self._movable.index(j) for j in self._joint_index]
+        offset = np.array(cfg.catch_offset, dtype=float)
+        norm = np.linalg.norm(offset)
+        self._tool_axis = offset / norm if norm > 0 else np.array([0.0, 0.0, 1.0])
+        rng = np.random.default_rng(0)
+        lim = self.limits
+        self._ik_starts = [self.home, (lim.lower + lim.upper) / 2] + [
+            rng.uniform(lim.lower, lim.upper) for _ in range(IK_RESTARTS - 2)
+        ]
 
     def _build_ball(self) -> None:
         cid = self._cid
@@ -415,6 +462,183 @@ class World:
             return pos
         rot = np.array(pb.getMatrixFromQuaternion(orn.tolist())).reshape(3, 3)
         return pos + rot @ np.array(offset)
+
+    # inverse kinematics ----------------------------------------------------------------
+    def solve_ik(
+        self,
+        targets: np.ndarray,
+        seed: np.ndarray | None = None,
+        approach: np.ndarray | None = None,
+        tolerance: float = 1e-3,
+    ) -> list[IKSolution]:
+        """Joint positions that put the catch-zone centre on each target, in order.
+
+        Damped least squares on PyBullet's Jacobian, a loop of our own rather than
+        ``calculateInverseKinematics``: that one is 1-4 cm off from a cold start, takes a
+        full orientation where an approach fixes only the tool axis, and reports no
+        residual. Each iteration clips to the joint limits. A start that stalls above
+        ``tolerance`` is followed by up to :data:`IK_RESTARTS` fixed ones (home, the middle
+        of the limits, fixed random postures); the best is kept. The residual is measured
+        by forward kinematics at the returned positions. The robot's joint states are put
+        back bit for bit afterwards, so solving changes nothing in the simulation.
+
+        Parameters
+        ----------
+        targets : ndarray, shape (k, 3), m, world
+            Wanted catch-zone centres; each after the first is seeded with the solution of
+            the one before (a path is solved as a path).
+        seed : ndarray, shape (n_joints,), rad, optional
+            Start of the first target (clipped to the limits); the current posture if None.
+        approach : ndarray, shape (3,), optional
+            Direction (world, any non-zero length) in which the ball travels as it arrives.
+            The solver turns the tool axis (the end-effector link's axis from the flange
+            through the catch-zone centre, the scene's ``catch_offset`` direction) towards
+            ``-approach``, so the catch zone opens against the ball. Position comes first:
+            the axis is corrected only in the null space of the position task.
+        tolerance : float, m
+            A target is ``reachable`` when its residual is at most this.
+
+        Returns
+        -------
+        list of IKSolution
+            One per target, in order.
+        """
+        cid = self._cid
+        saved = pb.getJointStates(self.robot, self._movable, physicsClientId=cid)
+        axis = None
+        if approach is not None:
+            axis = -np.asarray(approach, dtype=float) / np.linalg.norm(approach)
+        try:
+            q = self.joint_state()[0] if seed is None else np.asarray(seed, dtype=float)
+            others = np.array([state[0] for state in saved])
+            solutions = []
+            for target in np.asarray(targets, dtype=float).reshape(-1, 3):
+                solution = self._solve_target(target, q, axis, tolerance, others)
+                solutions.append(solution)
+                q = solution.positions
+        finally:
+            for joint, state in zip(self._movable, saved, strict=True):
+                pb.resetJointState(self.robot, joint, state[0], state[1], physicsClientId=cid)
+        return solutions
+
+    def _solve_target(
+        self,
+        target: np.ndarray,
+        seed: np.ndarray,
+        axis: np.ndarray | None,
+        tolerance: float,
+        others: np.ndarray,
+    ) -> IKSolution:
+        best: IKSolution | None = None
+        iterations = 0
+        for start in [seed, *self._ik_starts]:
+            q, used = self._descend(target, start, None, others)
+            iterations += used
+            solution = self._ik_solution(q, target, axis, tolerance, iterations)
+            if best is None or solution.residual < best.residual:
+                best = solution
+            if solution.reachable:
+                break
+        assert best is not None
+        if axis is not None:
+            # turning the tool from a solved position keeps position first: the turned
+            # posture is kept only if it holds the target as well
+            q, used = self._descend(target, best.positions, axis, others)
+            iterations += used
+            turned = self._ik_solution(q, target, axis, tolerance, iterations)
+            if turned.residual <= max(tolerance, best.residual):
+                best = turned
+        return IKSolution(
+            best.positions, best.residual, best.reachable, iterations, best.approach_angle
+        )
+
+    def _descend(
+        self, target: np.ndarray, start: np.ndarray, axis: np.ndarray | None, others: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        """Damped least squares from ``start``: the last posture and the iterations used."""
+        lower, upper = self.limits.lower, self.limits.upper
+        columns = self._ik_columns
+        q_all = others.copy()
+        zeros = [0.0] * len(self._movable)
+        eye = np.eye(len(q_all[columns]))
+        q = np.clip(start, lower, upper)
+        for iteration in range(IK_MAX_ITERATIONS):
+            point, rotation, com, com_rotation = self._forward(q)
+            error = target - point
+            distance = float(np.linalg.norm(error))
+            if axis is None and distance < IK_CONVERGED:
+                return q, iteration
+            if distance > IK_MAX_STEP:
+                error *= IK_MAX_STEP / distance
+            q_all[columns] = q
+            # the Jacobian's point is in the frame of the link's centre of mass
+            local = com_rotation.T @ (point - com)
+            linear, angular = pb.calculateJacobian(
+                self.robot,
+                self.ee.index,
+                local.tolist(),
+                q_all.tolist(),
+                zeros,
+                zeros,
+                physicsClientId=self._cid,
+            )
+            jp = np.array(linear)[:, columns]
+            step = _dls(jp, error, IK_DAMPING)
+            if axis is not None:
+                tool = rotation @ self._tool_axis
+                ja = -_skew(tool) @ np.array(angular)[:, columns]
+                jp_inverse = jp.T @ np.linalg.inv(jp @ jp.T + IK_DAMPING**2 * np.eye(3))
+                null = eye - jp_inverse @ jp
+                turn = axis - tool
+                size = float(np.linalg.norm(turn))
+                if size > IK_MAX_TURN:
+                    turn *= IK_MAX_TURN / size
+                step = step + null @ _dls(ja @ null, turn - ja @ step, IK_DAMPING)
+            q_next = np.clip(q + step, lower, upper)
+            if np.max(np.abs(q_next - q)) < IK_CONVERGED:
+                return q_next, iteration + 1
+            q = q_next
+        return q, IK_MAX_ITERATIONS
+
+    def _forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Put the controlled joints at ``q`` (rad): catch-zone centre (3,), link rotation
+        (3, 3), link centre of mass (3,) and its rotation (3, 3), world frame."""
+        cid = self._cid
+        for index, qk in zip(self._joint_index, q.tolist(), strict=True):
+            pb.resetJointState(self.robot, index, qk, 0.0, physicsClientId=cid)
+        state = pb.getLinkState(
+            self.robot, self.ee.index, computeForwardKinematics=True, physicsClientId=cid
+        )
+        rotation = np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        com_rotation = np.array(pb.getMatrixFromQuaternion(state[1])).reshape(3, 3)
+        point = np.array(state[4]) + rotation @ np.array(self.scene.robot.catch_offset)
+        return point, rotation, np.array(state[0]), com_rotation
+
+    def _ik_solution(
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        axis: np.ndarray | None,
+        tolerance: float,
+        iterations: int,
+    ) -> IKSolution:
+        point, rotation, _, _ = self._forward(q)
+        residual = float(np.linalg.norm(target - point))
+        angle = None
+        if axis is not None:
+            angle = float(np.arccos(np.clip((rotation @ self._tool_axis) @ axis, -1.0, 1.0)))
+        return IKSolution(q.copy(), residual, residual <= tolerance, iterations, angle)
+
+
+def _dls(jacobian: np.ndarray, error: np.ndarray, damping: float) -> np.ndarray:
+    """Damped least-squares step ``J^T (J J^T + damping^2 I)^-1 error``, shape (n,)."""
+    jjt = jacobian @ jacobian.T
+    return jacobian.T @ np.linalg.solve(jjt + damping**2 * np.eye(len(jjt)), error)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix: ``_skew(a) @ b == np.cross(a, b)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def _look_at_pose(position, target, up) -> tuple[np.ndarray, np.ndarray]:

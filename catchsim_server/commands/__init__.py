@@ -15,6 +15,7 @@ docs/api.md).
 from catchsim_server.commands import simulation  # noqa: F401
 from catchsim_server.commands import objects  # noqa: F401
 from catchsim_server.commands import joints  # noqa: F401
+from catchsim_server.commands import ik  # noqa: F401
 from catchsim_server.commands import signals  # noqa: F401
 from catchsim_server.commands import lease  # noqa: F401
 from catchsim_server.commands import perception  # noqa: F401

@@ -8,13 +8,14 @@ from typing import TYPE_CHECKING, Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
+from catchsim_server.constants import Vec3
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import Request, Response
-from catchsim_server.service import JointCommand
+from catchsim_server.service import EndEffectorTarget, JointCommand
 
 if TYPE_CHECKING:
     from catchsim_server.service import Service
-    from catchsim_server.world import WorldObject
+    from catchsim_server.world import IKSolution, WorldObject
 
 MAX_COORD = 100.0
 """Largest |coordinate| of a position a client may set, m."""
@@ -22,6 +23,10 @@ MAX_SPEED = 100.0
 """Largest linear speed component a client may set, m/s (and angular, rad/s)."""
 MAX_STEPS = 10_000
 """Most control steps one ``step`` call may run."""
+MAX_IK_TARGETS = 256
+"""Most targets one ``solve_ik`` call may solve."""
+MIN_APPROACH = 1e-9
+"""Shortest approach vector accepted (it is normalised), 1."""
 
 Handle = Annotated[int, Field(ge=0, description="object handle from info/get_object_handle")]
 
@@ -131,3 +136,51 @@ def joint_command(s: Service, targets: JointTargets, field: str) -> JointCommand
     )
     values = bounded(getattr(targets, kind), MAX_SPEED, f"{prefix}{kind}", "rad or rad/s")
     return JointCommand(slots, values, kind)
+
+
+APPROACH_DESCRIPTION = (
+    "direction (world, any non-zero length) the ball travels as it arrives: the tool axis "
+    "(flange through catch-zone centre) is turned towards -approach, position first"
+)
+
+
+class EndEffectorTargetModel(Request):
+    position: Vec3 = Field(description="wanted catch-zone centre, world, m")
+    approach: Vec3 | None = Field(None, description=APPROACH_DESCRIPTION)
+
+
+class IKResult(BaseModel):
+    positions: list[float] = Field(description="rad, one per controlled joint, within limits")
+    residual: float = Field(description="target to catch-zone centre at positions, m")
+    reachable: bool = Field(description="residual <= tolerance")
+    iterations: int = Field(description="solver iterations, all starts")
+    approach_angle: float | None = Field(
+        description="tool axis to -approach at positions, rad; null without approach"
+    )
+
+
+def ik_result(solution: IKSolution) -> IKResult:
+    """The wire form of one solution."""
+    return IKResult(
+        positions=solution.positions.tolist(),
+        residual=solution.residual,
+        reachable=solution.reachable,
+        iterations=solution.iterations,
+        approach_angle=solution.approach_angle,
+    )
+
+
+def approach_vector(values: list[float] | None, field: str) -> np.ndarray | None:
+    """A checked approach direction (bounded, non-zero), or None."""
+    if values is None:
+        return None
+    array = bounded(values, MAX_COORD, field, "(unitless)")
+    if np.linalg.norm(array) < MIN_APPROACH:
+        raise CommandError("invalid_argument", f"{field} has zero length", field)
+    return array
+
+
+def ee_target(targets: EndEffectorTargetModel, field: str) -> EndEffectorTarget:
+    """Checked end-effector target as the service's :class:`EndEffectorTarget`."""
+    position = bounded(targets.position, MAX_COORD, f"{field}.position", "m")
+    return EndEffectorTarget(position, approach_vector(targets.approach, f"{field}.approach"))

@@ -9,10 +9,14 @@ from pydantic import BaseModel, Field
 from catchsim_server.commands.models import (
     MAX_STEPS,
     Empty,
+    EndEffectorTargetModel,
+    IKResult,
     Joints,
     JointTargets,
     ObjectInfo,
     Status,
+    ee_target,
+    ik_result,
     joint_command,
     status,
 )
@@ -137,6 +141,11 @@ def set_synchronous(s: Service, req: SynchronousRequest) -> Status:
 class StepRequest(Request):
     n: Annotated[int, Field(ge=1, le=MAX_STEPS)] = Field(1, description="control steps to run")
     joint_targets: JointTargets | None = Field(None, description="applied before stepping")
+    ee_target: EndEffectorTargetModel | None = Field(
+        None,
+        description="catch-zone target instead of joint_targets: solved from the current "
+        "posture, its positions applied as position targets (reachable or not), then stepped",
+    )
 
 
 class TrackerSample(BaseModel):
@@ -171,17 +180,25 @@ class StepResponse(Response):
     joints: Joints
     tracker: list[TrackerSample] = Field(description="tracker samples produced by these steps")
     events: list[TaskEvent] = Field(description="task events (release, catch, floor)")
+    ee_position: Vec3 = Field(description="catch-zone centre after the steps, world, m")
+    ik: IKResult | None = Field(
+        None, description="the solved ee_target (null without one); positions as applied"
+    )
 
 
 @command("step", StepRequest, StepResponse, control=True)
 def step(s: Service, req: StepRequest) -> StepResponse:
-    """Apply joint targets (optional), advance n control steps, return the observation."""
+    """Apply joint or end-effector targets (optional), advance n control steps, observe."""
     targets = req.joint_targets
-    obs = s.step(req.n, None if targets is None else joint_command(s, targets, "joint_targets"))
+    command_ = None if targets is None else joint_command(s, targets, "joint_targets")
+    target = None if req.ee_target is None else ee_target(req.ee_target, "ee_target")
+    obs = s.step(req.n, command_, target)
     return StepResponse(
         time=s.time,
         step=s.step_count,
         joints=Joints(**s.joints()),
         tracker=obs.tracker,
         events=obs.events,
+        ee_position=s.world.catch_point().tolist(),
+        ik=None if obs.ik is None else ik_result(obs.ik),
     )
