@@ -205,11 +205,58 @@ def cases(c: Client) -> list[tuple[str, str, bytes, str, str | None]]:
             None,
         ),
         ("oversized payload", "get_object_handle", big, "invalid_argument", None),
+        *ik_cases(j),
         ("pause while paused twice", "pause", b"{}", None, None),
     ]
 
 
-CASE_COUNT = 31
+def ik_cases(j: list[int]) -> list[tuple[str, str, bytes, str, str | None]]:
+    """solve_ik and step's ee_target."""
+    ok = [0.4, 0.0, 1.0]
+    bad = "invalid_argument"
+
+    def ik(**request) -> bytes:
+        return json.dumps({"targets": [ok], **request}).encode()
+
+    def ee(**target) -> bytes:
+        return json.dumps({"n": 2, "ee_target": {"position": ok, **target}}).encode()
+
+    return [
+        ("IK short target", "solve_ik", ik(targets=[ok, [1, 2]]), bad, "targets.1"),
+        ("IK NaN target", "solve_ik", b'{"targets": [[0.4, NaN, 1]]}', bad, "targets.0.1"),
+        ("IK no targets", "solve_ik", ik(targets=[]), bad, "targets"),
+        ("IK too many targets", "solve_ik", ik(targets=[ok] * 257), bad, "targets"),
+        ("IK far target", "solve_ik", ik(targets=[ok, [0, 0, 1e7]]), bad, "targets.1.2"),
+        ("IK short seed", "solve_ik", ik(seed=[0.0] * (len(j) - 1)), bad, "seed"),
+        ("IK seed off limits", "solve_ik", ik(seed=[0, 0, 3.0, 0, 0, 0]), bad, "seed.2"),
+        ("IK zero approach", "solve_ik", ik(approach=[0, 0, 0]), bad, "approach"),
+        ("IK zero tolerance", "solve_ik", ik(tolerance=0.0), bad, "tolerance"),
+        ("ee short position", "step", ee(position=[1, 2]), bad, "ee_target.position"),
+        (
+            "ee NaN position",
+            "step",
+            b'{"ee_target": {"position": [0.4, NaN, 1]}}',
+            bad,
+            "ee_target.position.1",
+        ),
+        ("ee far position", "step", ee(position=[1e7, 0, 1]), bad, "ee_target.position.0"),
+        ("ee zero approach", "step", ee(approach=[0, 0, 0]), bad, "ee_target.approach"),
+        (
+            "ee and joint targets",
+            "step",
+            json.dumps(
+                {
+                    "ee_target": {"position": ok},
+                    "joint_targets": {"handles": j, "positions": [0.1] * len(j)},
+                }
+            ).encode(),
+            bad,
+            "ee_target",
+        ),
+    ]
+
+
+CASE_COUNT = 45
 
 
 def test_every_case_is_run(prepared: Client) -> None:
