@@ -82,6 +82,9 @@ IK_MAX_STEP = 0.1
 """Largest position error one iteration aims to remove, m (keeps the linearisation valid)."""
 IK_MAX_TURN = 0.2
 """Largest tool-axis error one iteration aims to remove (a chord of the unit sphere)."""
+IK_PATIENCE = 10
+"""Iterations without the residual dropping by :data:`IK_CONVERGED` after which a start
+has stalled."""
 IK_CONVERGED = 1e-6
 """Residual below which a target is solved, m, and joint step below which a start has
 stalled, rad."""
@@ -210,6 +213,7 @@ class World:
         offset = np.array(cfg.catch_offset, dtype=float)
         norm = np.linalg.norm(offset)
         self._tool_axis = offset / norm if norm > 0 else np.array([0.0, 0.0, 1.0])
+        self._reach = self._reach_bound()
         rng = np.random.default_rng(0)
         lim = self.limits
         self._ik_starts = [self.home, (lim.lower + lim.upper) / 2] + [
@@ -521,6 +525,20 @@ class World:
                 pb.resetJointState(self.robot, joint, state[0], state[1], physicsClientId=cid)
         return solutions
 
+    def _reach_bound(self) -> tuple[np.ndarray, float]:
+        """First controlled joint's origin (3,), m, and a bound on the catch-zone centre's
+        distance from it, m: the sum of the rigid segments between consecutive joint
+        origins and on to the catch-zone centre, whatever the posture (triangle
+        inequality)."""
+        cid = self._cid
+        points = [
+            np.array(pb.getLinkState(self.robot, j, physicsClientId=cid)[4])
+            for j in self._joint_index
+        ]
+        points.append(self.catch_point())
+        length = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+        return points[0], length
+
     def _solve_target(
         self,
         target: np.ndarray,
@@ -531,7 +549,10 @@ class World:
     ) -> IKSolution:
         best: IKSolution | None = None
         iterations = 0
-        for start in [seed, *self._ik_starts]:
+        origin, reach = self._reach
+        # other starts cannot help a target out of reach, only cost time
+        beyond = np.linalg.norm(target - origin) > reach + tolerance
+        for start in [seed] if beyond else [seed, *self._ik_starts]:
             q, used = self._descend(target, start, None, others)
             iterations += used
             solution = self._ik_solution(q, target, axis, tolerance, iterations)
@@ -562,12 +583,21 @@ class World:
         zeros = [0.0] * len(self._movable)
         eye = np.eye(len(q_all[columns]))
         q = np.clip(start, lower, upper)
+        # the position task returns the closest posture seen, never one worse than its start
+        best, best_q, since = np.inf, q, 0
         for iteration in range(IK_MAX_ITERATIONS):
             point, rotation, com, com_rotation = self._forward(q)
             error = target - point
             distance = float(np.linalg.norm(error))
-            if axis is None and distance < IK_CONVERGED:
-                return q, iteration
+            if axis is None:
+                if distance < IK_CONVERGED:
+                    return q, iteration
+                # no progress: stretched towards a target out of reach, or stuck at limits
+                since = 0 if distance < best - IK_CONVERGED else since + 1
+                if distance < best:
+                    best, best_q = distance, q
+                if since >= IK_PATIENCE:
+                    return best_q, iteration
             if distance > IK_MAX_STEP:
                 error *= IK_MAX_STEP / distance
             q_all[columns] = q
@@ -596,9 +626,9 @@ class World:
                 step = step + null @ _dls(ja @ null, turn - ja @ step, IK_DAMPING)
             q_next = np.clip(q + step, lower, upper)
             if np.max(np.abs(q_next - q)) < IK_CONVERGED:
-                return q_next, iteration + 1
+                return (best_q if axis is None else q_next), iteration + 1
             q = q_next
-        return q, IK_MAX_ITERATIONS
+        return (best_q if axis is None else q), IK_MAX_ITERATIONS
 
     def _forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Put the controlled joints at ``q`` (rad): catch-zone centre (3,), link rotation
