@@ -42,6 +42,13 @@ _JOINTS = {
     "velocities": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
 }
 _LEASE = {"holder": "alice", "expires_in": 9.99}
+_IK_NEAR = {
+    "positions": [0.2033, -0.2188, -0.6162, -0.0578, -0.357, -0.0004],
+    "residual": 0.0,
+    "reachable": True,
+    "iterations": 5,
+    "approach_angle": None,
+}
 
 
 @dataclass(frozen=True)
@@ -137,11 +144,14 @@ EXAMPLES: dict[str, Examples] = {
                 "joint_targets": {"handles": JOINTS, "positions": _JOINTS["positions"]},
             },
             "one step": {},
+            "with an end-effector target": {"n": 5, "ee_target": {"position": [0.45, 0.1, 1.0]}},
         },
         {
             "time": 0.05,
             "step": 5,
             "joints": _JOINTS,
+            "ee_position": [0.476, 0.0674, 1.0995],
+            "ik": _IK_NEAR,
             "tracker": [_SAMPLE],
             "events": [
                 {
@@ -202,6 +212,34 @@ EXAMPLES: dict[str, Examples] = {
         },
         {"handles": JOINTS[:2], "positions": None, "velocities": [0.5, -3.14]},
         {"not_found": CommandError("not_found", "no object with handle 99", "handles.0")},
+    ),
+    "solve_ik": Examples(
+        {
+            "a path and a target out of reach": {
+                "targets": [[0.45, 0.1, 1.0], [0.5, 0.1, 1.05], [3.0, 0.0, 1.0]]
+            },
+            "facing the ball": {"targets": [[0.45, 0.1, 1.0]], "approach": [-1.0, 0.0, 0.0]},
+        },
+        {
+            "results": [
+                _IK_NEAR,
+                {
+                    "positions": [0.1857, -0.0986, -0.8438, -0.0488, -0.3543, 0.0],
+                    "residual": 0.0,
+                    "reachable": True,
+                    "iterations": 4,
+                    "approach_angle": None,
+                },
+                {
+                    "positions": [0.004, 1.272, -2.5732, 0.0066, 0.0228, 0.1027],
+                    "residual": 2.2006,
+                    "reachable": False,
+                    "iterations": 29,
+                    "approach_angle": None,
+                },
+            ],
+            "joint_handles": JOINTS,
+        },
     ),
     "set_signal": Examples(
         {"float": {"name": "gain", "value": 2.5}, "string": {"name": "label", "value": "left"}},

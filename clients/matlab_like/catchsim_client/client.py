@@ -26,6 +26,7 @@ READ_ONLY_COMMANDS = frozenset(
         "get_object_pose",
         "get_object_velocity",
         "get_joint_state",
+        "solve_ik",
         "get_signal",
         "release_control",
         "get_lease",
@@ -52,6 +53,7 @@ COMMAND_METHODS = {
     "set_object_velocity": "set_velocity",
     "get_joint_state": "joint_state",
     "set_joint_targets": "set_joint_targets",
+    "solve_ik": "solve_ik",
     "set_signal": "set_signal",
     "get_signal": "get_signal",
     "clear_signal": "clear_signal",
@@ -163,20 +165,47 @@ class Client:
         positions: Sequence[float] | None = None,
         velocities: Sequence[float] | None = None,
         handles: Sequence[int] | None = None,
+        ee_position: Sequence[float] | None = None,
+        approach: Sequence[float] | None = None,
     ) -> dict[str, Any]:
-        """Apply joint targets (all controlled joints unless ``handles``), run ``n`` steps.
+        """Apply joint targets (all controlled joints unless ``handles``) or an end-effector
+        target (``ee_position``, m, world, with an optional ``approach`` direction: the
+        server solves IK and applies it), then run ``n`` steps.
 
         Returns the observation: ``time`` (s), ``step``, ``joints`` (handles, positions rad,
-        velocities rad/s), ``tracker`` samples and ``events``.
+        velocities rad/s), ``tracker`` samples, ``events``, ``ee_position`` (catch-zone
+        centre, m) and ``ik`` (the solved end-effector target, or None).
         """
         targets = None
         if positions is not None or velocities is not None:
             targets = {"handles": list(handles or self.joint_handles)}
-            if positions is not None:
-                targets["positions"] = [float(v) for v in positions]
-            else:
-                targets["velocities"] = [float(v) for v in velocities]
-        return self.call("step", n=n, joint_targets=targets)
+            values = positions if positions is not None else velocities
+            kind = "positions" if positions is not None else "velocities"
+            targets[kind] = [float(v) for v in values or ()]
+        ee = None
+        if ee_position is not None:
+            ee = {"position": [float(v) for v in ee_position]}
+            if approach is not None:
+                ee["approach"] = [float(v) for v in approach]
+        return self.call("step", n=n, joint_targets=targets, ee_target=ee)
+
+    def solve_ik(
+        self,
+        targets: Sequence[Sequence[float]],
+        seed: Sequence[float] | None = None,
+        approach: Sequence[float] | None = None,
+        tolerance: float | None = None,
+    ) -> dict[str, Any]:
+        """Joint positions that put the catch zone at each target (m, world), solved as a
+        path (each seeded with the previous): ``results`` with ``positions`` (rad),
+        ``residual`` (m) and ``reachable`` per target. Changes nothing in the scene."""
+        return self.call(
+            "solve_ik",
+            targets=[[float(v) for v in t] for t in targets],
+            seed=None if seed is None else [float(v) for v in seed],
+            approach=None if approach is None else [float(v) for v in approach],
+            tolerance=tolerance,
+        )
 
     # objects and joints -------------------------------------------------------------------
     def pose(self, handle: int) -> dict[str, Any]:
