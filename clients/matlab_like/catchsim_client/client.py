@@ -179,9 +179,10 @@ class Client:
         targets = None
         if positions is not None or velocities is not None:
             targets = {"handles": list(handles or self.joint_handles)}
-            values = positions if positions is not None else velocities
-            kind = "positions" if positions is not None else "velocities"
-            targets[kind] = [float(v) for v in values or ()]
+            if positions is not None:
+                targets["positions"] = [float(v) for v in positions]
+            elif velocities is not None:
+                targets["velocities"] = [float(v) for v in velocities]
         ee = None
         if ee_position is not None:
             ee = {"position": [float(v) for v in ee_position]}
