@@ -14,6 +14,8 @@ EXPERIMENTS: dict[str, str] = {
     "clusters": "catchsim_client.experiments.clusters",
     "static_thrower": "catchsim_client.experiments.static_thrower",
     "server_catch": "catchsim_client.experiments.server_catch",
+    # The xArm6 catches over the wire with the Cartesian DMP and the camera, per method.
+    "catch6": "catchsim_client.experiments.catch6",
     "results": "catchsim_client.experiments.results_page",
     "dmp": "catchsim_client.experiments.dmp_figures",
     "tracker": "catchsim_client.experiments.tracker_pictures",

@@ -125,9 +125,9 @@ class TrialLog:
         True flight (``get_ground_truth``).
     t : ndarray, shape (K,), s
         Step times at which commands were computed.
-    q : ndarray, shape (K, 3), rad
+    q : ndarray, shape (K, n_joints), rad
         Measured joint angles at ``t``.
-    qdot : ndarray, shape (K, 3), rad/s
+    qdot : ndarray, shape (K, n_joints), rad/s
         Joint velocities commanded for the step after ``t``.
     ball : ndarray, shape (F, 3), m
         Measured ball positions of the flight samples.
@@ -173,11 +173,13 @@ class SampleBook:
     ----------
     t_start : float, s
         Simulation time of the throw (throw clock zero).
+    detector : ReleaseDetector, optional
+        A fresh detector with other settings than the default (for another camera rate).
     """
 
-    def __init__(self, t_start: float) -> None:
+    def __init__(self, t_start: float, detector: ReleaseDetector | None = None) -> None:
         self.t_start = t_start
-        self.detector = ReleaseDetector()
+        self.detector = ReleaseDetector() if detector is None else detector
         self._samples: list[tuple[float, dict[str, Any]]] = []
 
     def add(self, samples: Sequence[dict[str, Any]]) -> None:
@@ -188,6 +190,10 @@ class SampleBook:
                 continue
             self._samples.append((t, s))
             self.detector.add(t, s)
+
+    def __len__(self) -> int:
+        """Samples kept so far (from the throw on)."""
+        return len(self._samples)
 
     def missing(self) -> int:
         """Samples in which the tracked object (hand, then ball) was not seen."""
@@ -233,6 +239,53 @@ def truth_from_ground_truth(gt: dict[str, Any], t_start: float) -> Parabola:
     )
 
 
+@dataclass(frozen=True)
+class ThrowStart:
+    """A throw just started on the server (see :func:`start_throw`).
+
+    Attributes
+    ----------
+    reply : dict
+        The last ``step`` reply before the throw (joint positions, time).
+    t_start : float, s
+        Simulation time of the ``throw`` command: the throw clock's zero.
+    truth : Parabola
+        The true flight on the throw clock (``get_ground_truth``).
+    throw_seed : int
+    inside_aim : bool
+    """
+
+    reply: dict[str, Any]
+    t_start: float
+    truth: Parabola
+    throw_seed: int
+    inside_aim: bool
+
+
+def start_throw(client: Client, seed: int, idle_steps: int = IDLE_STEPS) -> ThrowStart:
+    """``reset {seed}``, ``start``, ``idle_steps`` steps at rest, ``throw {}``, the truth.
+
+    ``throw {}`` is the first throw of the reset seed's stream,
+    ``throw_from_seed(throw_seed(seed, 0))``, whose wind-up pose the idle hand already
+    holds, so the tracker's hand track has no jump at the throw. ``idle_steps`` should
+    cover the tracker's velocity window, so its first phase-A velocities are fitted over
+    the hand at rest (as the fit-velocity training data assume).
+    """
+    client.reset(seed=seed)
+    client.start()
+    reply = client.step(n=idle_steps)
+    throw = client.call("throw")
+    t_start = float(throw["start_time"])
+    gt = client.call("get_ground_truth")
+    return ThrowStart(
+        reply=reply,
+        t_start=t_start,
+        truth=truth_from_ground_truth(gt, t_start),
+        throw_seed=int(throw["seed"]),
+        inside_aim=bool(gt["throw"]["inside_aim"]),
+    )
+
+
 def run_server_trial(
     client: Client,
     strategy: Strategy,
@@ -272,19 +325,9 @@ def run_server_trial(
     -------
     log : TrialLog
     """
-    client.reset(seed=seed)
-    client.start()
-    reply = client.step(n=IDLE_STEPS)
-    throw = client.call("throw")
-    t_start = float(throw["start_time"])
-    gt = client.call("get_ground_truth")
-    truth = truth_from_ground_truth(gt, t_start)
-    log = TrialLog(
-        seed=seed,
-        throw_seed=int(throw["seed"]),
-        inside_aim=bool(gt["throw"]["inside_aim"]),
-        truth=truth,
-    )
+    start = start_throw(client, seed)
+    reply, t_start, truth = start.reply, start.t_start, start.truth
+    log = TrialLog(seed=seed, throw_seed=start.throw_seed, inside_aim=start.inside_aim, truth=truth)
     book = SampleBook(t_start)
     q = np.asarray(reply["joints"]["positions"], dtype=float)
     target: NDArray[np.float64] | None = None
@@ -314,7 +357,7 @@ def run_server_trial(
         book.add(reply["tracker"])
         q = np.asarray(reply["joints"]["positions"], dtype=float)
         t = float(reply["time"]) - t_start
-        if _record_events(log, reply["events"], t_start):
+        if record_events(log, reply["events"], t_start):
             break
     log.t, log.q, log.qdot = np.array(times), np.array(qs), np.array(qdots)
     flight = book.observations(t, truth)
@@ -326,7 +369,7 @@ def run_server_trial(
     return log
 
 
-def _record_events(log: TrialLog, events: Sequence[dict[str, Any]], t_start: float) -> bool:
+def record_events(log: TrialLog, events: Sequence[dict[str, Any]], t_start: float) -> bool:
     """Copy the step's events into ``log``; True once the throw has ended."""
     for event in events:
         t = float(event["time"]) - t_start

@@ -1,0 +1,423 @@
+"""Catching with the 6-DOF arm: a catch point and time on the predicted flight, a Cartesian DMP.
+
+Per prediction update (a new tracker sample, 30 Hz with the scene's camera):
+
+1. The predicted flight (a :class:`~catchsim_client.predictors.parabola.Parabola`) is
+   sampled from now to the floor (:func:`path_samples`); samples outside a sphere the arm
+   surely cannot leave are dropped on the client, the rest go to the server's IK in one
+   ``solve_ik`` round trip (each target seeded with the previous one's solution, so the
+   path is solved as a path).
+2. The catch point is the earliest sample that is reachable (IK residual within
+   tolerance) *in time*: the time the fastest-moving joint needs at its speed limit,
+   ``margin * max_j |q_j - q_now_j| / qdot_max_j``, is at most the time the ball takes to
+   get there (:func:`choose_catch`).
+3. The end-effector's path to it is a 3-D Cartesian
+   :class:`~catchsim_client.control.dmp.FinalVelocityDMP`, learned once from one
+   minimum-jerk demonstration (:func:`demonstration_dmp`). The running primitive is
+   re-targeted (goal, tau, final velocity) at every update, and its position goes to the
+   server every 10 ms control step as ``step {ee_target}``; the server turns it into joint
+   targets with its IK (:class:`Catch6Controller`).
+
+Why Cartesian and not joint space: the catch is a condition on the end-effector's
+position against the ball, and the final velocity the primitive is asked to reach (moving
+with the ball) is a Cartesian velocity. In joint space both would need the IK of the catch
+point and the Jacobian at it, the straight joint-space path would wander in Cartesian
+space (through the ball's path or away from it), and a re-planned catch point would move
+all six goals in ways that have no simple bound. The server owns the arm's model (URDF,
+limits, catch offset), so asking it for the posture keeps the client free of a second copy
+of the kinematics; the price is that the joint speed limits are only checked at the catch
+point (step 2), not along the way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from catchsim_client.control.catch_point import flight_window
+from catchsim_client.control.dmp import DMPStepper, FinalVelocityDMP
+from catchsim_client.control.min_jerk import min_jerk
+from catchsim_client.predictors.parabola import Parabola
+
+Array = NDArray[np.float64]
+
+MAX_TARGETS = 256
+"""Most targets one ``solve_ik`` request takes (the wire contract)."""
+PATH_SPACING = 0.01
+"""s between path samples: one control step, 4 to 7 cm of flight. The chosen point lies on
+the predicted path whatever the spacing; the spacing only sets how finely the earliest
+reachable instant is found."""
+TIME_MARGIN = 1.3
+"""Factor on the joint-limited travel time: the server's motors accelerate at finite
+torque and the DMP's Cartesian path is not the joint-space straight line, so a point that
+the fastest joint reaches exactly in time at full speed is reached late."""
+VELOCITY_FRACTION = 0.2
+"""Final hand velocity as a fraction of the ball's velocity at the catch point (see
+:meth:`Catch6Controller.final_velocity`)."""
+MAX_FINAL_SPEED = 1.0
+"""m/s: cap on the final hand speed, about half the speed the xArm6's wrist reaches with
+every joint at 3.14 rad/s near full reach, so the arm can still follow the primitive."""
+LOCK_TIME = 0.03
+"""s: within this of the catch the goal is no longer moved. A re-planned quintic over the
+last few steps asks for accelerations the motors cannot give, so the hand would lag the
+primitive exactly when it matters."""
+MIN_PHASE_LEFT = 0.1
+"""Fraction of its duration a primitive must have left to be re-timed; past that, a new
+catch time starts a new primitive from the current state (``tau = left / fraction`` would
+blow up)."""
+
+
+@dataclass(frozen=True)
+class Region:
+    """A ball around the arm's shoulder outside which no catch point is looked for.
+
+    Parameters
+    ----------
+    center : ndarray, shape (3,), m
+        World position of the shoulder (the second joint's axis).
+    radius : float, m
+        More than the arm's reach plus the catch offset, so the IK alone decides reach.
+    """
+
+    center: Array
+    radius: float
+
+    def contains(self, p: Array) -> NDArray[np.bool_]:
+        """Which of the points ``p`` (n, 3) lie inside, shape (n,)."""
+        return np.linalg.norm(p - self.center, axis=-1) <= self.radius
+
+
+XARM6_SHOULDER_HEIGHT = 0.267
+"""m: joint 2 of the xArm6 above its base (URDF)."""
+XARM6_REGION_RADIUS = 0.9
+"""m: the xArm6 reaches 0.7 m from joint 2 (datasheet), plus the flange and the 5 cm catch
+offset, plus a margin."""
+
+
+def xarm6_region(base_position: ArrayLike) -> Region:
+    """The search region of an xArm6 whose base sits at ``base_position`` (3,), m."""
+    center = np.asarray(base_position, dtype=float) + [0.0, 0.0, XARM6_SHOULDER_HEIGHT]
+    return Region(center, XARM6_REGION_RADIUS)
+
+
+@dataclass(frozen=True)
+class IKBatch:
+    """The server's IK of a list of targets (one ``solve_ik`` reply).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (n, n_joints), rad
+    reachable : ndarray of bool, shape (n,)
+        Residual within the request's tolerance.
+    residual : ndarray, shape (n,), m
+    """
+
+    positions: Array
+    reachable: NDArray[np.bool_]
+    residual: Array
+
+
+Reach = Callable[[Array, Array, Array | None], IKBatch]
+"""``reach(targets (n, 3) m, seed (n_joints,) rad, approach (3,) or None) -> IKBatch``;
+``approach`` is the ball's direction of travel (the wire contract's ``approach``)."""
+
+
+@dataclass(frozen=True)
+class CatchTarget:
+    """Where and when the hand meets the ball.
+
+    Parameters
+    ----------
+    position : ndarray, shape (3,), m
+        On the predicted flight.
+    time : float, s
+        Predicted time the ball is there (throw clock).
+    ball_velocity : ndarray, shape (3,), m/s
+        Predicted ball velocity there.
+    joints : ndarray, shape (n_joints,), rad
+        The IK posture of the point.
+    time_needed : float, s
+        Joint-limited travel time from the posture at planning, with the margin.
+    on_time : bool
+        The ball arrives after ``time_needed``; False for a best-effort target.
+    """
+
+    position: Array
+    time: float
+    ball_velocity: Array
+    joints: Array
+    time_needed: float
+    on_time: bool
+
+
+def path_samples(
+    prediction: Parabola,
+    t_now: float,
+    region: Region,
+    spacing: float = PATH_SPACING,
+    max_targets: int = MAX_TARGETS,
+) -> tuple[Array, Array]:
+    """Samples of the predicted flight from ``t_now`` to the floor, inside ``region``.
+
+    Parameters
+    ----------
+    prediction : Parabola
+    t_now : float, s
+    region : Region
+    spacing : float, s
+    max_targets : int
+        The earliest this many are kept.
+
+    Returns
+    -------
+    t : ndarray, shape (n,), s
+    p : ndarray, shape (n, 3), m
+        Empty when the path never enters the region before the floor.
+    """
+    window = flight_window(prediction, t_now)
+    if window is None:
+        return np.zeros(0), np.zeros((0, 3))
+    t = np.arange(window[0], window[1], spacing)
+    p = prediction.position(t)
+    inside = region.contains(p)
+    return t[inside][:max_targets], p[inside][:max_targets]
+
+
+def time_needed(
+    q_now: ArrayLike, q: ArrayLike, qdot_max: ArrayLike, margin: float = TIME_MARGIN
+) -> Array:
+    """Joint-limited travel time to each posture: ``margin * max_j |q_j - q_now_j| / qdot_max_j``.
+
+    Parameters
+    ----------
+    q_now : array_like, shape (n_joints,), rad
+    q : array_like, shape (n, n_joints), rad
+    qdot_max : array_like, shape (n_joints,), rad/s
+    margin : float
+
+    Returns
+    -------
+    t : ndarray, shape (n,), s
+    """
+    dq = np.abs(np.asarray(q, dtype=float) - np.asarray(q_now, dtype=float))
+    return margin * np.max(dq / np.asarray(qdot_max, dtype=float), axis=-1)
+
+
+def choose_catch(
+    t: Array,
+    p: Array,
+    ball_velocity: Array,
+    ik: IKBatch,
+    q_now: ArrayLike,
+    qdot_max: ArrayLike,
+    t_now: float,
+    margin: float = TIME_MARGIN,
+) -> CatchTarget | None:
+    """The earliest path sample the arm reaches in time.
+
+    When no reachable sample can be reached in time, the reachable one with the least
+    shortfall (time needed minus time left) is returned, flagged ``on_time=False``: the
+    ball still passes near it, and the swept catch check may still see it within the
+    radius.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,), s
+    p : ndarray, shape (n, 3), m
+    ball_velocity : ndarray, shape (n, 3), m/s
+    ik : IKBatch
+        For the targets ``p``, in order.
+    q_now : array_like, shape (n_joints,), rad
+    qdot_max : array_like, shape (n_joints,), rad/s
+    t_now : float, s
+    margin : float
+
+    Returns
+    -------
+    target : CatchTarget or None
+        None when no sample is reachable at all.
+    """
+    if not np.any(ik.reachable):
+        return None
+    need = time_needed(q_now, ik.positions, qdot_max, margin)
+    slack = (t - t_now) - need
+    on_time = ik.reachable & (slack >= 0.0)
+    if np.any(on_time):
+        i = int(np.argmax(on_time))
+    else:
+        i = int(np.argmax(np.where(ik.reachable, slack, -np.inf)))
+    return CatchTarget(
+        position=p[i].copy(),
+        time=float(t[i]),
+        ball_velocity=ball_velocity[i].copy(),
+        joints=ik.positions[i].copy(),
+        time_needed=float(need[i]),
+        on_time=bool(on_time[i]),
+    )
+
+
+def demonstration_dmp(
+    n_basis: int = 50, duration: float = 1.0, dt: float = 0.01
+) -> FinalVelocityDMP:
+    """The Cartesian primitive, learned once from a minimum-jerk demonstration.
+
+    A 3-D straight minimum-jerk move of 1 m along each axis in ``duration`` s, from rest to
+    rest. Goals, durations and final velocities of the catches are the primitive's spatial
+    and temporal scaling and its final-velocity adaptation, not new demonstrations.
+
+    Returns
+    -------
+    dmp : FinalVelocityDMP
+        Fitted, ``n_dims = 3``.
+    """
+    t = np.arange(round(duration / dt) + 1) * dt
+    y, yd, ydd = min_jerk(t, np.zeros(3), np.ones(3))
+    return FinalVelocityDMP(n_dims=3, n_basis=n_basis).fit(t, y, yd, ydd)
+
+
+class Catch6Controller:
+    """Catch point selection and the re-targeted Cartesian DMP of one throw.
+
+    Parameters
+    ----------
+    dmp : FinalVelocityDMP
+        Fitted 3-D primitive (:func:`demonstration_dmp`); shared, never modified.
+    reach : Reach
+        The IK of a list of targets (the server's ``solve_ik``).
+    qdot_max : array_like, shape (n_joints,), rad/s
+    region : Region
+    dt : float, s
+        Control step.
+    margin, velocity_fraction, max_final_speed, lock_time : float
+        See :data:`TIME_MARGIN`, :data:`VELOCITY_FRACTION`, :data:`MAX_FINAL_SPEED`,
+        :data:`LOCK_TIME`.
+    use_approach : bool
+        Ask the IK to open the catch zone against the ball (the scene's ball bounces off
+        the links, so a hand reached from behind would knock the ball away).
+
+    Attributes
+    ----------
+    target : CatchTarget or None
+        The current catch point.
+    stepper : DMPStepper or None
+        The running primitive (None until the first catch point).
+    """
+
+    def __init__(
+        self,
+        dmp: FinalVelocityDMP,
+        reach: Reach,
+        qdot_max: ArrayLike,
+        region: Region,
+        dt: float = 0.01,
+        margin: float = TIME_MARGIN,
+        velocity_fraction: float = VELOCITY_FRACTION,
+        max_final_speed: float = MAX_FINAL_SPEED,
+        lock_time: float = LOCK_TIME,
+        use_approach: bool = True,
+    ) -> None:
+        if dmp.n_dims != 3:
+            raise ValueError(f"the primitive must be 3-D (Cartesian), got n_dims={dmp.n_dims}")
+        self.dmp = dmp
+        self.reach = reach
+        self.qdot_max = np.asarray(qdot_max, dtype=float)
+        self.region = region
+        self.dt = float(dt)
+        self.margin = float(margin)
+        self.velocity_fraction = float(velocity_fraction)
+        self.max_final_speed = float(max_final_speed)
+        self.lock_time = float(lock_time)
+        self.use_approach = bool(use_approach)
+        self.target: CatchTarget | None = None
+        self.stepper: DMPStepper | None = None
+        # goal, tau and final velocity for the next step of the running primitive
+        self._change: tuple[Array, float, Array] | None = None
+
+    def final_velocity(self, ball_velocity: Array) -> Array:
+        """The hand's velocity at the catch: a fraction of the ball's, capped.
+
+        Moving along with the ball lowers the speed at which it meets the hand (a softer
+        catch with a real gripper) and keeps the catch zone near the ball's line for
+        longer, so a small timing error costs less distance. Only a fraction: the ball
+        moves at 4 to 7 m/s, the hand can follow at about 2 m/s, and more would carry the
+        hand towards the robot's own base after the catch.
+        """
+        v = self.velocity_fraction * np.asarray(ball_velocity, dtype=float)
+        speed = float(np.linalg.norm(v))
+        if speed > self.max_final_speed:
+            v *= self.max_final_speed / speed
+        return v
+
+    def plan(
+        self, prediction: Parabola, t_now: float, q_now: ArrayLike, ee_now: ArrayLike
+    ) -> CatchTarget | None:
+        """Choose the catch point on ``prediction`` and re-target the primitive to it.
+
+        One call of ``reach`` (one ``solve_ik`` round trip) when the path enters the
+        region; none otherwise. Within :data:`LOCK_TIME` of the current catch the plan is
+        kept as it is.
+
+        Parameters
+        ----------
+        prediction : Parabola
+        t_now : float, s
+        q_now : array_like, shape (n_joints,), rad
+            Measured joint positions.
+        ee_now : array_like, shape (3,), m
+            Measured catch-zone centre (the primitive's start if it is not running).
+
+        Returns
+        -------
+        target : CatchTarget or None
+            The catch point in force after the call.
+        """
+        if self.target is not None and self.target.time - t_now < self.lock_time:
+            return self.target
+        t, p = path_samples(prediction, t_now, self.region)
+        if len(t) == 0:
+            return self.target
+        v = prediction.velocity(t)
+        q_now = np.asarray(q_now, dtype=float)
+        # the server turns the catch zone's opening against the ball's direction of travel
+        approach = v[0] / max(float(np.linalg.norm(v[0])), 1e-9) if self.use_approach else None
+        ik = self.reach(p, q_now, approach)
+        target = choose_catch(t, p, v, ik, q_now, self.qdot_max, t_now, self.margin)
+        if target is None:
+            return self.target
+        self.target = target
+        self._retarget(target, t_now, ee_now)
+        return target
+
+    def _retarget(self, target: CatchTarget, t_now: float, ee_now: ArrayLike) -> None:
+        left = max(target.time - t_now, self.dt)
+        goal_velocity = self.final_velocity(target.ball_velocity)
+        if self.stepper is not None:
+            fraction = 1.0 + np.log(max(self.stepper.x, 1e-300)) / self.dmp.alpha_x
+            if fraction >= MIN_PHASE_LEFT:
+                self._change = (target.position, left / fraction, goal_velocity)
+                return
+            y0, yd0, ydd0 = self.stepper.y, self.stepper.yd, self.stepper.ydd
+        else:
+            y0, yd0, ydd0 = np.asarray(ee_now, dtype=float), np.zeros(3), np.zeros(3)
+        self.stepper = self.dmp.start(
+            y0=y0, yd0=yd0, ydd0=ydd0, goal=target.position, tau=left, goal_velocity=goal_velocity
+        )
+        self._change = None
+
+    def command(self) -> Array | None:
+        """Advance the primitive by one control step; its position (3,), m, or None.
+
+        None until the first catch point: the arm holds its posture.
+        """
+        if self.stepper is None:
+            return None
+        if self._change is not None:
+            goal, tau, goal_velocity = self._change
+            self._change = None
+            y, _, _ = self.stepper.step(self.dt, goal=goal, tau=tau, goal_velocity=goal_velocity)
+        else:
+            y, _, _ = self.stepper.step(self.dt)
+        return y

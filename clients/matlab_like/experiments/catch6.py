@@ -1,0 +1,499 @@
+"""The 6-DOF arm catches over the wire: ``catchsim experiment catch6`` (chapter 5's validation).
+
+The xArm6 of the ``catch_6dof`` scene, remote-controlled in the server: the client sees the
+ball only through the tracker samples of the ``step`` replies (the scene's rendered depth
+camera, 160 x 120 at 30 Hz with depth noise, by default), predicts its flight, chooses the
+catch point with the server's IK and drives the end-effector along a Cartesian DMP
+(:mod:`~catchsim_client.control.catch6`, loop in
+:mod:`~catchsim_client.experiments.catch6_trial`). Success is the server's ``catch``
+event before ``floor``.
+
+Methods: ``classical`` (flight fit from start sample m), ``anticipation`` (two-network FNN
+trained on this scene's thrower, sampled at the camera's rate, with line-fit velocities as
+the server's tracker gives them; the in-flight fit from switch sample k on) and ``oracle``
+(the true flight from ``get_ground_truth``, same controller). Perception rows: ``camera``
+(the scene as it is) and, for comparison, ``ideal`` (``--camera ideal``: true positions,
+same ray-test dropouts, METHOD's 40 dB AWGN instead of the depth-noise model).
+
+Writes ``trials.csv``, ``success.{csv,md}`` (n, catches, rate, 95 % Wilson interval),
+``timing.md``, ``example_path.png`` (3-D), ``joints.png``, ``dmp_goals.png``,
+``success.png``, ``summary.json``, ``config.json`` and the ideal-tracker scene file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import platform
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from catchsim_client.experiments import common
+from catchsim_client.experiments.catch6_trial import Catch6Log
+
+if TYPE_CHECKING:
+    from catchsim_client.control.strategies import Strategy
+    from catchsim_client.predictors.fnn import NumpyFNN
+    from catchsim_server.scene import Scene
+    from catchsim_server.thrower import ThrowDistribution
+
+SCENE = "catch_6dof"
+IDEAL_SCENE_FILE = "catch_6dof_ideal40.yaml"
+SEED_STUDY = 6
+"""Study number in the reset seeds (``server_catch`` uses 5), so the two draw other throws."""
+QUICK_TRIALS = 20
+DEFAULT_TRIALS = 200
+L_CAMERA = 10
+"""Phase-A samples of the network input at 30 Hz: phase A lasts 0.4 to 0.7 s, 12 to 21
+frames, so 10 (0.33 s) is the longest window every throw has (METHOD's L = 20 is at 100 Hz)."""
+METHODS = ("classical", "anticipation", "oracle")
+PERCEPTIONS = ("camera", "ideal")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``catchsim experiment catch6``."""
+    common.add_common_arguments(parser)
+    parser.add_argument(
+        "--connect",
+        metavar="ENDPOINT",
+        help="zenoh endpoint of a running catch_6dof server (default: start one per "
+        "perception row); only that server's tracker is measured",
+    )
+    parser.add_argument(
+        "--no-ideal", action="store_true", help="skip the ideal-tracker comparison rows"
+    )
+    parser.add_argument(
+        "--methods",
+        default=",".join(METHODS),
+        help=f"comma-separated subset of {','.join(METHODS)}",
+    )
+
+
+def trial_seeds(seed: int, n: int) -> list[int]:
+    """Reset seeds of the ``n`` throws of base seed ``seed``."""
+    from catchsim_client.experiments.server_catch import SEED_STRIDE
+
+    base = (1000 * seed + SEED_STUDY) * SEED_STRIDE
+    return [base + i for i in range(n)]
+
+
+def write_ideal_scene(out: Path) -> Path:
+    """``catch_6dof`` with the ideal tracker and 40 dB SNR noise, as a file in ``out``."""
+    from catchsim_server.scene import scene_path
+
+    data = yaml.safe_load(scene_path(SCENE).read_text())
+    data["camera"]["mode"] = "ideal"
+    data["camera"]["noise"] = {"model": "snr", "snr_db": 40.0}
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / IDEAL_SCENE_FILE
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def study_config(args: argparse.Namespace, scene: Scene) -> common.StudyConfig:
+    """The shared study configuration at this scene's camera rate and window."""
+    cfg = common.config_from_args(args)
+    return replace(cfg, rate_hz=float(scene.camera.rate_hz), L=L_CAMERA)
+
+
+def train_model(
+    cfg: common.StudyConfig, cache: Path, dist: ThrowDistribution
+) -> tuple[NumpyFNN, dict[str, Any]]:
+    """The two-network FNN on this thrower at the camera rate, line-fit velocities (cached)."""
+    from catchsim_client.experiments.fit_velocity import with_fit_velocities
+
+    s = cfg.seeds
+    cv = common.cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
+    test = common.cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
+    print(f"two-network FNN for {SCENE} at {cfg.rate_hz:g} Hz, L = {cfg.L} (cache {cache})")
+    t = common.cached_training(
+        cache,
+        with_fit_velocities(cv),
+        with_fit_velocities(test),
+        "two",
+        cfg.L,
+        cfg.sweep(),
+        cfg.train_workers,
+    )
+    return t.model, {"best_layout": t.best_layout, **t.test_errors}
+
+
+def strategies(cfg: common.StudyConfig, model: NumpyFNN) -> dict[str, Strategy]:
+    """Classical, anticipation and the true flight (stateless, shared by every throw)."""
+    from catchsim_client.control.strategies import (
+        AnticipationStrategy,
+        ClassicalStrategy,
+        OraclePredictor,
+    )
+
+    return {
+        "classical": ClassicalStrategy(cfg.classical_m),
+        "anticipation": AnticipationStrategy(
+            common.FNNRelease(model), cfg.switch_k, start_on=cfg.L
+        ),
+        "oracle": OraclePredictor(),
+    }
+
+
+def idle_steps(scene: Scene) -> int:
+    """Control steps at rest before a throw: the tracker's whole velocity window of frames."""
+    frames = scene.camera.velocity_window / scene.camera.rate_hz
+    return math.ceil(frames / scene.physics.control_dt - 1e-9) + 1
+
+
+@dataclass
+class ServerRun:
+    """The throws of one perception row: logs per method and the row's wall time (s)."""
+
+    logs: dict[str, list[Catch6Log]]
+    wall_s: float
+    startup_s: float
+
+
+def run_server(
+    endpoint: str,
+    methods: dict[str, Strategy],
+    seeds: list[int],
+    scene: Scene,
+    label: str,
+) -> dict[str, list[Catch6Log]]:
+    """Every method on every seed over zenoh, in synchronous mode."""
+    from catchsim_client.client import Client
+    from catchsim_client.control.catch6 import Catch6Controller, demonstration_dmp, xarm6_region
+    from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
+    from catchsim_client.experiments.server_trial import ReleaseDetector
+
+    dmp = demonstration_dmp()
+    region = xarm6_region(scene.robot.base_position)
+    idle = idle_steps(scene)
+    logs: dict[str, list[Catch6Log]] = {}
+    with Client.zenoh([endpoint]) as client:
+        client.set_synchronous(True)
+        info = client.info()
+        dt, qdot_max = float(info["control_dt"]), info["joint_max_velocity"]
+        reach, calls = server_reach(client)
+        bar = tqdm(total=len(methods) * len(seeds), desc=f"catch6 {label}", unit="throw")
+        for name, strategy in methods.items():
+            logs[name] = []
+            for seed in seeds:
+                controller = Catch6Controller(dmp, reach, qdot_max, region, dt)
+                # at 30 Hz phase A has 12 to 21 frames, some out of view: 5 give the median
+                detector = ReleaseDetector(min_samples=5)
+                log = run_catch6_trial(client, strategy, controller, seed, idle, detector, calls)
+                logs[name].append(log)
+                bar.update()
+        bar.close()
+        client.stop()
+    return logs
+
+
+def success_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a success rate ``k / n`` (NaN, NaN for ``n = 0``)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=level, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def trial_rows(runs: dict[str, ServerRun]) -> list[dict[str, Any]]:
+    """One CSV row per perception, method and throw."""
+    rows = []
+    for perception, run in runs.items():
+        for name, method_logs in run.logs.items():
+            for i, log in enumerate(method_logs):
+                target = log.target
+                rows.append(
+                    {
+                        "perception": perception,
+                        "method": name,
+                        "trial": i,
+                        "seed": log.seed,
+                        "throw_seed": log.throw_seed,
+                        "inside_aim": int(log.inside_aim),
+                        "outcome": log.outcome,
+                        "caught": int(log.success),
+                        "event_time_s": log.event_time,
+                        "closest_approach_m": log.closest_approach(),
+                        "catch_time_s": float("nan") if target is None else target.time,
+                        "catch_on_time": "" if target is None else int(target.on_time),
+                        "prediction_error_m": log.prediction_error(),
+                        "release_time_s": log.release_time,
+                        "detected_release_s": log.detected_release,
+                        "start_time_s": log.start_time,
+                        "plans": len(log.plan_t),
+                        "steps": len(log.client_step_s),
+                        "missing_samples": log.missing,
+                        "client_step_ms": 1e3 * float(np.median(log.client_step_s)),
+                        "step_call_ms": 1e3 * float(np.median(log.wire_step_s)),
+                    }
+                )
+    return rows
+
+
+def write_trials(rows: list[dict[str, Any]], path: Path) -> Path:
+    """``trials.csv`` with full float precision."""
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per perception and method: n, catches, rate and its 95 % Wilson interval."""
+    table = []
+    for key in dict.fromkeys((r["perception"], r["method"]) for r in rows):
+        sub = [r for r in rows if (r["perception"], r["method"]) == key]
+        n, caught = len(sub), sum(r["caught"] for r in sub)
+        low, high = success_interval(caught, n)
+        inside = [r for r in sub if r["inside_aim"]]
+        approach = np.array([r["closest_approach_m"] for r in sub])
+        error = np.array([r["prediction_error_m"] for r in sub])
+        table.append(
+            {
+                "perception": key[0],
+                "method": key[1],
+                "n": n,
+                "caught": caught,
+                "success": caught / n,
+                "ci95_low": low,
+                "ci95_high": high,
+                "inside_aim_n": len(inside),
+                "inside_aim_caught": sum(r["caught"] for r in inside),
+                "median_closest_m": float(np.nanmedian(approach)),
+                "median_prediction_error_m": float(np.nanmedian(error))
+                if np.isfinite(error).any()
+                else float("nan"),
+            }
+        )
+    return table
+
+
+def timing_rows(runs: dict[str, ServerRun]) -> list[dict[str, Any]]:
+    """Per perception row: client and wire time per step, ``solve_ik`` cost, throughput."""
+    table = []
+    for perception, run in runs.items():
+        logs = [log for method_logs in run.logs.values() for log in method_logs]
+        client = np.concatenate([log.client_step_s for log in logs])
+        wire = np.concatenate([log.wire_step_s for log in logs])
+        ik = np.concatenate([log.ik_call_s for log in logs])
+        table.append(
+            {
+                "perception": perception,
+                "steps": len(client),
+                "client_median_ms": 1e3 * float(np.median(client)),
+                "client_p95_ms": 1e3 * float(np.percentile(client, 95)),
+                "step_call_median_ms": 1e3 * float(np.median(wire)),
+                "solve_ik_calls": len(ik),
+                "solve_ik_median_ms": 1e3 * float(np.median(ik)) if len(ik) else float("nan"),
+                "per_step_mean_ms": 1e3 * (client.sum() + wire.sum() + ik.sum()) / len(client),
+                "throws_per_min": 60.0 * len(logs) / run.wall_s,
+                "wall_s": run.wall_s,
+            }
+        )
+    return table
+
+
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), for the timing table's header."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _example(runs: dict[str, ServerRun]) -> tuple[str, str, int, Catch6Log]:
+    """A caught throw to draw: the first anticipation catch with the camera, else any."""
+    order = sorted(runs.items(), key=lambda kv: kv[0] != "camera")
+    for perception, run in order:
+        for name in ("anticipation", *run.logs):
+            for i, log in enumerate(run.logs.get(name, [])):
+                if log.success:
+                    return perception, name, i, log
+    perception, run = order[0]
+    name = next(iter(run.logs))
+    return perception, name, 0, run.logs[name][0]
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_path(log: Catch6Log, title: str, path: Path) -> Path:
+    """The end-effector path with the ball's true flight and samples, in 3-D."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(7, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    t_end = log.event_time if math.isfinite(log.event_time) else log.t[-1]
+    t = np.linspace(log.truth.t0, t_end, 200)
+    ball = log.truth.position(t)
+    ax.plot(*ball.T, color="tab:orange", label="ball (true flight)")
+    if len(log.ball):
+        ax.plot(*log.ball.T, ".", ms=4, color="tab:red", label="ball samples (tracker)")
+    ax.plot(*log.ee.T, color="tab:blue", lw=2, label="end-effector (catch-zone centre)")
+    ax.plot(*log.ee[0], "o", color="tab:blue")
+    if len(log.goals):
+        ax.plot(*log.goals.T, "^", ms=4, color="tab:green", label="catch points (re-plans)")
+    if np.all(np.isfinite(log.event_position)):
+        ax.plot(*log.event_position, "x", color="k", ms=9, label=log.outcome)
+    ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+    ax.set_box_aspect(
+        (np.ptp(ball[:, 0]) + 0.2, np.ptp(ball[:, 1]) + 0.6, np.ptp(ball[:, 2]) + 0.6)
+    )
+    ax.view_init(elev=18, azim=-60)
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(title, fontsize=9)
+    return common.save_figure(fig, path)
+
+
+def plot_joints(log: Catch6Log, title: str, path: Path) -> Path:
+    """Measured joint positions of the example throw, with the catch time."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for j in range(log.q.shape[1]):
+        ax.plot(log.t, log.q[:, j], label=f"joint {j + 1}")
+    if log.target is not None:
+        ax.axvline(log.target.time, color="k", ls="--", lw=0.8, label="planned catch")
+    if math.isfinite(log.release_time):
+        ax.axvline(log.release_time, color="gray", ls=":", lw=0.8, label="release")
+    ax.set(xlabel="time since the throw (s)", ylabel="joint position (rad)", title=title)
+    ax.title.set_fontsize(9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    return common.save_figure(fig, path)
+
+
+def plot_goals(log: Catch6Log, title: str, path: Path) -> Path:
+    """The DMP's re-targeted goal (catch point) and its catch time at every re-plan."""
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for j, axis in enumerate("xyz"):
+        a.step(log.plan_t, log.goals[:, j], where="post", marker=".", label=axis)
+    a.set(xlabel="re-plan time (s)", ylabel="goal (m)")
+    a.legend(fontsize=7)
+    b.step(log.plan_t, log.goal_times, where="post", marker=".", color="k")
+    b.set(xlabel="re-plan time (s)", ylabel="planned catch time (s)")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        if math.isfinite(log.release_time):
+            ax.axvline(log.release_time, color="gray", ls=":", lw=0.8)
+    fig.suptitle(title, fontsize=9)
+    return common.save_figure(fig, path)
+
+
+def plot_success(table: list[dict[str, Any]], path: Path) -> Path:
+    """Success rate per method and perception row, with 95 % Wilson intervals."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    perceptions = list(dict.fromkeys(r["perception"] for r in table))
+    methods = list(dict.fromkeys(r["method"] for r in table))
+    width = 0.8 / len(perceptions)
+    for p, perception in enumerate(perceptions):
+        rows = {r["method"]: r for r in table if r["perception"] == perception}
+        x = np.arange(len(methods)) + (p - (len(perceptions) - 1) / 2) * width
+        y = np.array([rows[m]["success"] if m in rows else np.nan for m in methods])
+        low = np.array([rows[m]["ci95_low"] if m in rows else np.nan for m in methods])
+        high = np.array([rows[m]["ci95_high"] if m in rows else np.nan for m in methods])
+        ax.bar(x, y, width, yerr=[y - low, high - y], capsize=3, label=perception)
+    ax.set_xticks(np.arange(len(methods)), methods)
+    ax.set(ylabel="catch success", ylim=(0, 1.02))
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    return common.save_figure(fig, path)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``catchsim experiment catch6``."""
+    from catchsim_client.embedded import EmbeddedServer
+    from catchsim_server.scene import load_scene
+
+    start = time.perf_counter()
+    out, cache = Path(args.out), Path(args.cache)
+    scene = load_scene(SCENE)
+    cfg = study_config(args, scene)
+    n = args.trials if args.trials is not None else QUICK_TRIALS if args.quick else DEFAULT_TRIALS
+    chosen = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = sorted(set(chosen) - set(METHODS))
+    if unknown or not chosen:
+        raise SystemExit(f"--methods: unknown {unknown or 'empty list'}; choose from {METHODS}")
+    common.write_config(cfg, scene.throws, f"scenes/{SCENE}.yaml", out)
+    model, errors = train_model(cfg, cache, scene.throws)
+    methods = {k: v for k, v in strategies(cfg, model).items() if k in chosen}
+    seeds = trial_seeds(cfg.seed, n)
+
+    if args.connect is not None:
+        rows_to_run = {"connected": (None, args.connect)}
+    else:
+        rows_to_run = {"camera": ([], None)}
+        if not args.no_ideal:
+            rows_to_run["ideal"] = (["--camera", "ideal"], None)
+    ideal_scene = write_ideal_scene(out)
+    runs: dict[str, ServerRun] = {}
+    for perception, (extra, endpoint) in rows_to_run.items():
+        server, startup = None, 0.0
+        if endpoint is None:
+            tic = time.perf_counter()
+            scene_arg = str(ideal_scene) if perception == "ideal" else SCENE
+            server = EmbeddedServer(scene_arg, seed=cfg.seed, extra_args=extra).start()
+            startup = time.perf_counter() - tic
+            endpoint = server.zenoh_endpoint
+            print(f"embedded server ({perception}): zenoh {endpoint}, ready in {startup:.1f} s")
+        try:
+            tic = time.perf_counter()
+            logs = run_server(endpoint, methods, seeds, scene, perception)
+            runs[perception] = ServerRun(logs, time.perf_counter() - tic, startup)
+        finally:
+            if server is not None:
+                server.stop()
+
+    rows = trial_rows(runs)
+    write_trials(rows, out / "trials.csv")
+    table = success_rows(rows)
+    title = f"6-DOF catching over the server, {n} throws per method, seeds {seeds[0]}.."
+    success_md = common.write_table(table, out, "success", title)
+    timing = timing_rows(runs)
+    cpu = f"{cpu_name()}, {os.cpu_count()} logical cores"
+    timing_md = common.write_table(timing, out, "timing", f"Per control step ({cpu})")
+    perception, name, i, log = _example(runs)
+    label = f"{name}, {perception}, throw {i} (seed {log.seed}): {log.outcome}"
+    plot_path(log, label, out / "example_path.png")
+    plot_joints(log, label, out / "joints.png")
+    plot_goals(log, label, out / "dmp_goals.png")
+    plot_success(table, out / "success.png")
+    summary = {
+        "trials_per_method": n,
+        "seeds": [seeds[0], seeds[-1]],
+        "connect": args.connect,
+        "cpu": cpu,
+        "camera_rate_hz": cfg.rate_hz,
+        "L": cfg.L,
+        "network": errors,
+        "servers": {p: {"wall_s": r.wall_s, "startup_s": r.startup_s} for p, r in runs.items()},
+        "timing": timing,
+        "example": {"perception": perception, "method": name, "trial": i, "seed": log.seed},
+        "wall_s": time.perf_counter() - start,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(success_md)
+    print(timing_md)
+    print(f"{summary['wall_s']:.1f} s -> {out}")
+    return 0

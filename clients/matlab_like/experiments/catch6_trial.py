@@ -1,0 +1,255 @@
+"""One 6-DOF catching trial over the wire: tracker samples in, end-effector targets out.
+
+The 3R loop of :mod:`~catchsim_client.experiments.server_trial` (same throw start, sample
+book, release detection, strategies and events) with the 6-DOF controller of
+:mod:`~catchsim_client.control.catch6` in place of the 3R catch point and IK step. Per
+100 Hz control step ``k``, after the reply of step ``k``:
+
+1. if the reply brought new tracker samples, the strategy predicts the flight and the
+   controller re-plans (catch point by one ``solve_ik`` round trip, the DMP re-targeted);
+2. the DMP advances one step and its position goes out as ``step {ee_target}`` (a plain
+   ``step`` while there is no catch point yet: the arm holds its home posture).
+
+With the scene's 30 Hz camera a prediction changes every third or fourth step only, so
+re-planning on new samples gives every update its plan and no step a redundant one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from catchsim_client.client import Client
+from catchsim_client.control.catch6 import Catch6Controller, CatchTarget, IKBatch, Reach
+from catchsim_client.control.strategies import Strategy
+from catchsim_client.experiments.server_trial import (
+    MAX_STEPS,
+    ReleaseDetector,
+    SampleBook,
+    TrialLog,
+    record_events,
+    start_throw,
+)
+
+IK_TOLERANCE = 0.01
+"""m: a target counts as reachable when the catch-zone centre gets within 1 cm of it,
+leaving 4 of the 5 cm catch radius to prediction and tracking errors."""
+
+
+@dataclass
+class Catch6Log(TrialLog):
+    """A 6-DOF trial: :class:`TrialLog` plus the end-effector and the plans.
+
+    Attributes
+    ----------
+    ee : ndarray, shape (K, 3), m
+        Measured catch-zone centre at ``t`` (the step replies' ``ee_position``).
+    command : ndarray, shape (K, 3), m
+        DMP position sent for the step after ``t`` (NaN while holding).
+    plan_t : ndarray, shape (P,), s
+        Times of the re-plans.
+    goals : ndarray, shape (P, 3), m
+        Catch point in force after each re-plan.
+    goal_times : ndarray, shape (P,), s
+        Its predicted catch time.
+    on_time : ndarray of bool, shape (P,)
+    target : CatchTarget or None
+        The last catch point.
+    client_step_s : ndarray, shape (K,), s
+        Client wall time per step: strategy, catch-point choice and DMP, without the
+        ``solve_ik`` round trips.
+    wire_step_s : ndarray, shape (K,), s
+        Wall time of each ``step`` call.
+    ik_call_s : ndarray, shape (P,), s
+        Wall time of each ``solve_ik`` call.
+    """
+
+    ee: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    command: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    plan_t: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    goals: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    goal_times: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    on_time: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    target: CatchTarget | None = None
+    client_step_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    wire_step_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    ik_call_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+    def closest_approach(self) -> float:
+        """Least distance (m) between the true ball and the catch-zone centre.
+
+        The relative position is taken as linear between control steps (the ball moves
+        4 to 7 cm per step, more than the catch radius, so step samples alone would miss
+        it), over the flight up to the outcome event; the event's own distance counts too.
+        """
+        if self.truth is None or len(self.t) < 2:
+            return float("nan")
+        t_end = self.event_time if math.isfinite(self.event_time) else self.t[-1]
+        keep = (self.t >= self.truth.t0) & (self.t <= t_end + 1e-9)
+        rel = self.truth.position(self.t[keep]) - self.ee[keep]
+        best = float(np.min(np.linalg.norm(rel, axis=1))) if len(rel) else float("inf")
+        if len(rel) >= 2:
+            a, d = rel[:-1], np.diff(rel, axis=0)
+            s = np.clip(-(a * d).sum(1) / np.maximum((d * d).sum(1), 1e-12), 0.0, 1.0)
+            best = min(best, float(np.min(np.linalg.norm(a + s[:, None] * d, axis=1))))
+        if math.isfinite(self.event_distance):
+            best = min(best, self.event_distance)
+        return best
+
+    def prediction_error(self) -> float:
+        """Distance (m) from the last catch point to the true ball at its catch time."""
+        if self.target is None or self.truth is None:
+            return float("nan")
+        return float(np.linalg.norm(self.truth.position(self.target.time) - self.target.position))
+
+
+def server_reach(client: Client, tolerance: float = IK_TOLERANCE) -> tuple[Reach, list[float]]:
+    """The server's ``solve_ik`` as a :data:`~catchsim_client.control.catch6.Reach`.
+
+    Returns
+    -------
+    reach : Reach
+    calls : list of float
+        Wall time (s) of every call, appended as they happen.
+    """
+    calls: list[float] = []
+
+    def reach(targets: NDArray[np.float64], seed: NDArray[np.float64], approach: Any) -> IKBatch:
+        tic = time.perf_counter()
+        reply = client.call(
+            "solve_ik",
+            targets=targets.tolist(),
+            seed=[float(v) for v in seed],
+            approach=None if approach is None else [float(v) for v in approach],
+            tolerance=tolerance,
+        )
+        calls.append(time.perf_counter() - tic)
+        results = reply["results"]
+        return IKBatch(
+            positions=np.array([r["positions"] for r in results], dtype=float),
+            reachable=np.array([r["reachable"] for r in results], dtype=bool),
+            residual=np.array([r["residual"] for r in results], dtype=float),
+        )
+
+    return reach, calls
+
+
+def run_catch6_trial(
+    client: Client,
+    strategy: Strategy,
+    controller: Catch6Controller,
+    seed: int,
+    idle_steps: int,
+    detector: ReleaseDetector | None = None,
+    ik_calls: list[float] | None = None,
+) -> Catch6Log:
+    """Play one throw on the server with ``strategy`` predicting and ``controller`` moving.
+
+    Parameters
+    ----------
+    client : Client
+        Connected to a running ``catch_6dof`` server in synchronous mode.
+    strategy : Strategy
+    controller : Catch6Controller
+        Fresh for this throw (it keeps the throw's plan).
+    seed : int
+        Reset seed.
+    idle_steps : int
+        Steps at rest before the throw (cover the tracker's velocity window).
+    detector : ReleaseDetector, optional
+        Fresh release detector for this throw (default settings if omitted).
+    ik_calls : list of float, optional
+        The wall-time list :func:`server_reach` fills for ``controller.reach``; the trial's
+        share is moved to the log.
+
+    Returns
+    -------
+    log : Catch6Log
+    """
+    start = start_throw(client, seed, idle_steps)
+    reply, t_start, truth = start.reply, start.t_start, start.truth
+    log = Catch6Log(
+        seed=seed, throw_seed=start.throw_seed, inside_aim=start.inside_aim, truth=truth
+    )
+    first_call = 0 if ik_calls is None else len(ik_calls)
+    book = SampleBook(t_start, detector)
+    q = np.asarray(reply["joints"]["positions"], dtype=float)
+    ee = np.asarray(reply["ee_position"], dtype=float)
+    t = float(reply["time"]) - t_start
+    seen = 0
+    times, qs, ees, commands, client_s, wire_s = [], [], [], [], [], []
+    plan_t, goals, goal_times, on_time = [], [], [], []
+    for k in range(MAX_STEPS):
+        tic = time.perf_counter()
+        ik_before = 0.0 if ik_calls is None else sum(ik_calls[first_call:])
+        if len(book) > seen:
+            seen = len(book)
+            prediction = strategy(k, book.observations(t, truth))
+            if prediction is not None:
+                target = controller.plan(prediction, t, q, ee)
+                if target is not None:
+                    plan_t.append(t)
+                    goals.append(target.position)
+                    goal_times.append(target.time)
+                    on_time.append(target.on_time)
+        position = controller.command()
+        if position is not None and math.isnan(log.start_time):
+            log.start_time = t
+        toc = time.perf_counter()
+        ik_spent = (0.0 if ik_calls is None else sum(ik_calls[first_call:])) - ik_before
+        times.append(t)
+        qs.append(q)
+        ees.append(ee)
+        commands.append(np.full(3, np.nan) if position is None else position)
+        if position is None:
+            reply = client.call("step", n=1)
+        else:
+            reply = client.call("step", n=1, ee_target=_ee_target(position, controller))
+        wire = time.perf_counter() - toc
+        client_s.append(toc - tic - ik_spent)
+        wire_s.append(wire)
+        book.add(reply["tracker"])
+        q = np.asarray(reply["joints"]["positions"], dtype=float)
+        ee = np.asarray(reply["ee_position"], dtype=float)
+        t = float(reply["time"]) - t_start
+        if record_events(log, reply["events"], t_start):
+            times.append(t)
+            qs.append(q)
+            ees.append(ee)
+            commands.append(np.full(3, np.nan))
+            break
+    log.t, log.q, log.ee, log.command = (
+        np.array(times),
+        np.array(qs),
+        np.array(ees),
+        np.array(commands),
+    )
+    log.qdot = np.gradient(log.q, log.t, axis=0) if len(log.t) > 1 else np.zeros_like(log.q)
+    log.plan_t, log.goals = np.array(plan_t), np.array(goals).reshape(-1, 3)
+    log.goal_times, log.on_time = np.array(goal_times), np.array(on_time, dtype=bool)
+    log.target = controller.target
+    log.client_step_s, log.wire_step_s = np.array(client_s), np.array(wire_s)
+    log.compute_s, log.wire_s = float(np.sum(client_s)), float(np.sum(wire_s))
+    if ik_calls is not None:
+        log.ik_call_s = np.array(ik_calls[first_call:])
+    flight = book.observations(t, truth)
+    log.ball, log.ball_t = flight.flight, flight.flight_t
+    log.missing = book.missing()
+    if book.detector.release_time is not None:
+        log.detected_release = book.detector.release_time
+        log.detected_at = book.detector.detected_at
+    return log
+
+
+def _ee_target(position: NDArray[np.float64], controller: Catch6Controller) -> dict[str, Any]:
+    """``step``'s ``ee_target``: the DMP position, facing the ball when a target is known."""
+    target: dict[str, Any] = {"position": [float(v) for v in position]}
+    if controller.target is not None and controller.use_approach:
+        v = controller.target.ball_velocity
+        target["approach"] = [float(c) for c in v / max(float(np.linalg.norm(v)), 1e-9)]
+    return target
