@@ -50,7 +50,7 @@ PATH_SPACING = 0.01
 """s between path samples: one control step, 4 to 7 cm of flight. The chosen point lies on
 the predicted path whatever the spacing; the spacing only sets how finely the earliest
 reachable instant is found."""
-TIME_MARGIN = 1.3
+TIME_MARGIN = 1.5
 """Factor on the joint-limited travel time: the server's motors accelerate at finite
 torque and the DMP's Cartesian path is not the joint-space straight line, so a point that
 the fastest joint reaches exactly in time at full speed is reached late."""
@@ -85,16 +85,26 @@ class Region:
     center: Array
     radius: float
 
+    comfort: float = 0.9
+    """Fraction of ``radius`` within which a point counts as comfortably reachable."""
+
     def contains(self, p: Array) -> NDArray[np.bool_]:
         """Which of the points ``p`` (n, 3) lie inside, shape (n,)."""
         return np.linalg.norm(p - self.center, axis=-1) <= self.radius
 
+    def comfortable(self, p: Array) -> NDArray[np.bool_]:
+        """Which of the points ``p`` (n, 3) lie within ``comfort * radius``, shape (n,)."""
+        return np.linalg.norm(p - self.center, axis=-1) <= self.comfort * self.radius
+
 
 XARM6_SHOULDER_HEIGHT = 0.267
 """m: joint 2 of the xArm6 above its base (URDF)."""
-XARM6_REGION_RADIUS = 0.9
-"""m: the xArm6 reaches 0.7 m from joint 2 (datasheet), plus the flange and the 5 cm catch
-offset, plus a margin."""
+XARM6_REGION_RADIUS = 0.82
+"""m: measured with ``solve_ik`` along 10 random forward rays from joint 2, the catch-zone
+centre reaches 0.80 m everywhere and misses 0.82 m by 1.5 cm (more than the 1 cm
+tolerance) everywhere. The bound matters for speed: the server spends about 50 ms on
+every unreachable target (all its restarts run out), against under 1 ms for a reachable
+one."""
 
 
 def xarm6_region(base_position: ArrayLike) -> Region:
@@ -215,8 +225,14 @@ def choose_catch(
     qdot_max: ArrayLike,
     t_now: float,
     margin: float = TIME_MARGIN,
+    comfortable: NDArray[np.bool_] | None = None,
 ) -> CatchTarget | None:
     """The earliest path sample the arm reaches in time.
+
+    Samples flagged ``comfortable`` come first: near the edge of the reach the arm is
+    stretched out, each centimetre costs large joint motions and a later, corrected
+    prediction may move the point out of reach, so the earliest on-time sample inside the
+    comfortable part of the reachable set is taken when there is one.
 
     When no reachable sample can be reached in time, the reachable one with the least
     shortfall (time needed minus time left) is returned, flagged ``on_time=False``: the
@@ -234,6 +250,8 @@ def choose_catch(
     qdot_max : array_like, shape (n_joints,), rad/s
     t_now : float, s
     margin : float
+    comfortable : ndarray of bool, shape (n,), optional
+        Samples well inside the reach (all if omitted).
 
     Returns
     -------
@@ -245,7 +263,10 @@ def choose_catch(
     need = time_needed(q_now, ik.positions, qdot_max, margin)
     slack = (t - t_now) - need
     on_time = ik.reachable & (slack >= 0.0)
-    if np.any(on_time):
+    preferred = on_time if comfortable is None else on_time & comfortable
+    if np.any(preferred):
+        i = int(np.argmax(preferred))
+    elif np.any(on_time):
         i = int(np.argmax(on_time))
     else:
         i = int(np.argmax(np.where(ik.reachable, slack, -np.inf)))
@@ -295,8 +316,9 @@ class Catch6Controller:
         See :data:`TIME_MARGIN`, :data:`VELOCITY_FRACTION`, :data:`MAX_FINAL_SPEED`,
         :data:`LOCK_TIME`.
     use_approach : bool
-        Ask the IK to open the catch zone against the ball (the scene's ball bounces off
-        the links, so a hand reached from behind would knock the ball away).
+        Also ask the IK to open the catch zone against the ball. Off by default: on six
+        oracle throws with the ideal tracker it made ``solve_ik`` 3 to 5 times slower
+        (300 against 60 ms median per re-plan) and caught 1 of 6 against 3 of 6.
 
     Attributes
     ----------
@@ -317,7 +339,7 @@ class Catch6Controller:
         velocity_fraction: float = VELOCITY_FRACTION,
         max_final_speed: float = MAX_FINAL_SPEED,
         lock_time: float = LOCK_TIME,
-        use_approach: bool = True,
+        use_approach: bool = False,
     ) -> None:
         if dmp.n_dims != 3:
             raise ValueError(f"the primitive must be 3-D (Cartesian), got n_dims={dmp.n_dims}")
@@ -384,7 +406,9 @@ class Catch6Controller:
         # the server turns the catch zone's opening against the ball's direction of travel
         approach = v[0] / max(float(np.linalg.norm(v[0])), 1e-9) if self.use_approach else None
         ik = self.reach(p, q_now, approach)
-        target = choose_catch(t, p, v, ik, q_now, self.qdot_max, t_now, self.margin)
+        target = choose_catch(
+            t, p, v, ik, q_now, self.qdot_max, t_now, self.margin, self.region.comfortable(p)
+        )
         if target is None:
             return self.target
         self.target = target

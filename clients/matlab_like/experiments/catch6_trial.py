@@ -118,13 +118,17 @@ def server_reach(client: Client, tolerance: float = IK_TOLERANCE) -> tuple[Reach
         Wall time (s) of every call, appended as they happen.
     """
     calls: list[float] = []
+    info = client.info()
+    lower, upper = np.asarray(info["joint_lower"]), np.asarray(info["joint_upper"])
 
     def reach(targets: NDArray[np.float64], seed: NDArray[np.float64], approach: Any) -> IKBatch:
         tic = time.perf_counter()
         reply = client.call(
             "solve_ik",
             targets=targets.tolist(),
-            seed=[float(v) for v in seed],
+            # measured positions sit on a limit give or take rounding, which the server
+            # refuses in a seed
+            seed=np.clip(seed, lower, upper).tolist(),
             approach=None if approach is None else [float(v) for v in approach],
             tolerance=tolerance,
         )
