@@ -1,0 +1,185 @@
+"""The 6-DOF catch: catch-point choice and the re-targeted DMP on synthetic input, a catch
+over the real server (zenoh, ideal tracker), and the quick study end to end."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catchsim_client.control.catch6 import (
+    Catch6Controller,
+    IKBatch,
+    Region,
+    choose_catch,
+    demonstration_dmp,
+    path_samples,
+    time_needed,
+)
+from catchsim_client.predictors.parabola import Parabola
+
+SHOULDER = np.array([0.0, 0.0, 0.867])
+REACH = 0.7
+
+
+def sphere_reach(targets: np.ndarray, seed: np.ndarray, approach: object) -> IKBatch:
+    """Input data for the controller: a 'posture' that is the point itself, reachable inside
+    a 0.7 m sphere (joint distance = Cartesian distance, so travel times are easy to state)."""
+    d = np.linalg.norm(targets - SHOULDER, axis=1)
+    return IKBatch(
+        positions=targets.copy(), reachable=d <= REACH, residual=np.maximum(d - REACH, 0)
+    )
+
+
+def _flight() -> Parabola:
+    """A throw from 3.5 m that passes 0.35 m in front of the shoulder at shoulder height."""
+    return Parabola.from_release([3.5, 0.0, 1.2], [-5.0, 0.0, 2.0], 0.0)
+
+
+def test_the_earliest_sample_reached_in_time_is_chosen() -> None:
+    flight = _flight()
+    region = Region(SHOULDER, 0.9)
+    t, p = path_samples(flight, 0.0, region, spacing=0.01)
+    assert len(t) > 0 and np.all(np.linalg.norm(p - SHOULDER, axis=1) <= 0.9)
+    ik = sphere_reach(p, np.zeros(3), None)
+    start = SHOULDER + [0.3, 0.0, 0.0]
+    fast = choose_catch(t, p, flight.velocity(t), ik, start, np.full(3, 10.0), 0.0, margin=1.0)
+    assert fast is not None and fast.on_time
+    # fast arm: the first reachable sample
+    assert fast.time == pytest.approx(t[np.argmax(ik.reachable)])
+    slow = choose_catch(t, p, flight.velocity(t), ik, start, np.full(3, 0.5), 0.0, margin=1.0)
+    assert slow is not None and slow.on_time and slow.time > fast.time
+    # the slow arm's choice is the first on-time one: every earlier reachable one is late
+    need = time_needed(start, ik.positions, np.full(3, 0.5), 1.0)
+    earlier = ik.reachable & (t < slow.time)
+    assert np.all(t[earlier] < need[earlier])
+    assert slow.time >= slow.time_needed
+
+
+def test_no_reachable_sample_gives_none_and_a_late_arm_gets_its_best_effort() -> None:
+    flight = _flight()
+    t, p = path_samples(flight, 0.0, Region(SHOULDER, 0.9), spacing=0.01)
+    unreachable = IKBatch(p.copy(), np.zeros(len(t), dtype=bool), np.ones(len(t)))
+    v = flight.velocity(t)
+    assert choose_catch(t, p, v, unreachable, SHOULDER, np.ones(3), 0.0) is None
+    ik = sphere_reach(p, np.zeros(3), None)
+    late = choose_catch(t, p, v, ik, SHOULDER + [0, 0, -5.0], np.ones(3), 0.0)
+    assert late is not None and not late.on_time
+    slack = (t - 0.0) - time_needed(SHOULDER + [0, 0, -5.0], ik.positions, np.ones(3))
+    assert late.time == pytest.approx(t[ik.reachable][np.argmax(slack[ik.reachable])])
+
+
+def test_a_path_that_misses_the_region_gives_no_samples() -> None:
+    far = Parabola.from_release([3.5, 3.0, 1.2], [-5.0, 0.0, 2.0], 0.0)
+    t, p = path_samples(far, 0.0, Region(SHOULDER, 0.9))
+    assert t.shape == (0,) and p.shape == (0, 3)
+
+
+def test_the_dmp_meets_a_retargeted_catch_point_on_time_with_the_final_velocity() -> None:
+    dt = 0.01
+    controller = Catch6Controller(
+        demonstration_dmp(), sphere_reach, np.full(3, 10.0), Region(SHOULDER, 0.9), dt
+    )
+    ee = SHOULDER + [0.3, 0.0, 0.0]
+    first = controller.plan(_flight(), 0.0, ee, ee)
+    assert first is not None
+    # half-way, a corrected prediction: the ball arrives 10 cm higher
+    corrected = Parabola.from_release([3.5, 0.0, 1.3], [-5.0, 0.0, 2.0], 0.0)
+    y, t = ee, 0.0
+    positions = []
+    while t < first.time - 1e-9:
+        if abs(t - 0.2) < 1e-9:
+            target = controller.plan(corrected, t, y, y)
+        y = controller.command()
+        t = round(t + dt, 10)
+        positions.append(y)
+    assert target.position[2] != pytest.approx(first.position[2])
+    k = int(round(target.time / dt)) - 1
+    assert np.linalg.norm(positions[k] - target.position) < 0.01
+    velocity = (positions[k] - positions[k - 1]) / dt
+    wanted = controller.final_velocity(target.ball_velocity)
+    assert np.linalg.norm(velocity - wanted) < 0.1 * np.linalg.norm(wanted) + 0.02
+
+
+def test_the_final_velocity_is_a_capped_fraction_of_the_ball_velocity() -> None:
+    controller = Catch6Controller(
+        demonstration_dmp(), sphere_reach, np.ones(3), Region(SHOULDER, 0.9), 0.01
+    )
+    slow = controller.final_velocity(np.array([-2.0, 0.0, 0.0]))
+    np.testing.assert_allclose(slow, [-0.4, 0.0, 0.0])
+    fast = controller.final_velocity(np.array([-6.0, 0.0, -8.0]))
+    assert np.linalg.norm(fast) == pytest.approx(controller.max_final_speed)
+
+
+CAUGHT_SEED = 600_001
+"""Reset seed of the fair throw (trial 1 of the study's base seed 0): aimed inside the
+scene's aim sphere, its true flight passes 0.6 m from the xArm6's shoulder, well inside the
+0.8 m reach, about 1.1 s after the throw; the test checks both before judging the catch."""
+
+
+def test_a_throw_through_the_reach_is_caught_over_zenoh_with_the_ideal_tracker() -> None:
+    from catchsim_client.client import Client
+    from catchsim_client.control.catch6 import xarm6_region
+    from catchsim_client.control.strategies import ClassicalStrategy
+    from catchsim_client.embedded import EmbeddedServer
+    from catchsim_client.experiments.catch6 import idle_steps
+    from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
+    from catchsim_client.experiments.server_trial import ReleaseDetector
+    from catchsim_server.scene import load_scene
+
+    scene = load_scene("catch_6dof")
+    region = xarm6_region(scene.robot.base_position)
+    with (
+        EmbeddedServer("catch_6dof", seed=0, extra_args=["--camera", "ideal"]) as srv,
+        Client.zenoh([srv.zenoh_endpoint]) as client,
+    ):
+        client.set_synchronous(True)
+        info = client.info()
+        reach, calls = server_reach(client)
+        controller = Catch6Controller(
+            demonstration_dmp(), reach, info["joint_max_velocity"], region, info["control_dt"]
+        )
+        log = run_catch6_trial(
+            client,
+            ClassicalStrategy(5),
+            controller,
+            CAUGHT_SEED,
+            idle_steps(scene),
+            ReleaseDetector(min_samples=5),
+            calls,
+        )
+        client.stop()
+    t = np.linspace(log.truth.t0, log.truth.time_at_height(0.0), 400)
+    nearest = np.linalg.norm(log.truth.position(t) - region.center, axis=1).min()
+    assert log.inside_aim and nearest < 0.7
+    assert log.outcome == "catch", (log.outcome, log.closest_approach())
+    assert log.closest_approach() <= info["catch_radius"]
+    assert len(log.plan_t) > 3 and len(log.ik_call_s) == len(log.plan_t)
+    # the hand moved: the catch is not a ball falling into a resting hand
+    assert np.linalg.norm(log.ee[-1] - log.ee[0]) > 0.05
+
+
+@pytest.mark.slow
+def test_the_quick_study_runs_end_to_end(tmp_path: Path) -> None:
+    from catchsim_client.cli import main
+
+    out = tmp_path / "out"
+    argv = ["experiment", "catch6", "--quick", "--trials", "2", "--methods", "classical,oracle"]
+    assert main([*argv, "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
+    with (out / "trials.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert {(r["perception"], r["method"]) for r in rows} == {
+        (p, m) for p in ("camera", "ideal") for m in ("classical", "oracle")
+    }
+    assert len(rows) == 8
+    assert all(r["outcome"] in ("catch", "floor") for r in rows)
+    success = (out / "success.md").read_text()
+    assert "ci95_low" in success
+    for name in ("example_path.png", "joints.png", "dmp_goals.png", "success.png"):
+        assert (out / name).stat().st_size > 0
+    with (out / "success.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    for row in table:
+        assert float(row["ci95_low"]) <= float(row["success"]) <= float(row["ci95_high"])
