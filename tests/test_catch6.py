@@ -113,10 +113,10 @@ def test_the_final_velocity_is_a_capped_fraction_of_the_ball_velocity() -> None:
     assert np.linalg.norm(fast) == pytest.approx(controller.max_final_speed)
 
 
-CAUGHT_SEED = 600_001
-"""Reset seed of the fair throw (trial 1 of the study's base seed 0): aimed inside the
-scene's aim sphere, its true flight passes 0.6 m from the xArm6's shoulder, well inside the
-0.8 m reach, about 1.1 s after the throw; the test checks both before judging the catch."""
+CAUGHT_SEED = 600_000
+"""Reset seed of the fair throw (trial 0 of the study's base seed 0): aimed inside the
+scene's aim sphere, its true flight passes 0.27 m from the xArm6's shoulder, deep inside
+the 0.8 m reach, about 1 s after the throw; the test checks both before judging the catch."""
 
 
 def test_a_throw_through_the_reach_is_caught_over_zenoh_with_the_ideal_tracker() -> None:
@@ -153,10 +153,11 @@ def test_a_throw_through_the_reach_is_caught_over_zenoh_with_the_ideal_tracker()
         client.stop()
     t = np.linspace(log.truth.t0, log.truth.time_at_height(0.0), 400)
     nearest = np.linalg.norm(log.truth.position(t) - region.center, axis=1).min()
-    assert log.inside_aim and nearest < 0.7
+    assert log.inside_aim and nearest < 0.5
     assert log.outcome == "catch", (log.outcome, log.closest_approach())
     assert log.closest_approach() <= info["catch_radius"]
-    assert len(log.plan_t) > 3 and len(log.ik_call_s) == len(log.plan_t)
+    # one solve_ik per re-plan, none once the plan is frozen just before the catch
+    assert len(log.plan_t) > 3 and 0 < len(log.ik_call_s) <= len(log.plan_t)
     # the hand moved: the catch is not a ball falling into a resting hand
     assert np.linalg.norm(log.ee[-1] - log.ee[0]) > 0.05
 
