@@ -53,6 +53,11 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
         "Measures the catching success of the 3R methods closed over the wire against a served "
         "catch_3r scene (PyBullet, tracker at 40 dB, the server judges each catch).",
     ),
+    "catch6": (
+        "catchsim_client.experiments.catch6",
+        "Measures the 6-DOF xArm6's catching success over the wire with the Cartesian DMP "
+        "and the depth camera, for the classical, anticipation and oracle methods.",
+    ),
     "results": (
         "catchsim_client.experiments.results_page",
         "Measures nothing new: rebuilds docs/results.md from the studies' output folders.",
