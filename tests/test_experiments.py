@@ -6,13 +6,15 @@ import csv
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from catchsim_client.cli import main
 from catchsim_client.control.oracle import BoundOracle
 from catchsim_client.control.sim3r import simulate_trial
 from catchsim_client.control.strategies import OraclePredictor
 from catchsim_client.control.trial import Trial
-from catchsim_client.experiments import common
+from catchsim_client.experiments import common, results_page
+from catchsim_client.experiments.stats import mcnemar, paired_difference, wilson_interval
 from catchsim_client.predictors.parabola import Parabola
 
 
@@ -30,9 +32,68 @@ def test_quick_anticipation_is_reproducible(tmp_path: Path) -> None:
     for name in ("success.csv", "table_3_1_one.csv", "table_3_2_two.csv", "trials.csv"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     with (a / "success.csv").open() as fh:
-        rows = {r["method"]: float(r["success"]) for r in csv.DictReader(fh)}
+        table = list(csv.DictReader(fh))
+    rows = {r["method"]: float(r["success"]) for r in table}
     assert set(rows) == {"classical", "anticipation", "oracle"}
     assert rows["oracle"] >= max(rows["classical"], rows["anticipation"])
+    for r in table:
+        n, caught = int(r["n"]), int(r["caught"])
+        assert n == 12
+        assert (float(r["ci_low"]), float(r["ci_high"])) == wilson_interval(caught, n)
+    with (a / "trials.csv").open() as fh:
+        log = list(csv.DictReader(fh))
+    assert list(log[0]) == ["qdot_max", "method", "trial", "caught"]
+    for r in table:
+        mine = [t for t in log if t["method"] == r["method"]]
+        assert len(mine) == 12 and sum(t["caught"] == "1" for t in mine) == int(r["caught"])
+    # The page computes the paired test and the archetype comparison from these files.
+    claims = results_page.claims(a)
+    assert "exact McNemar p" in claims[1] and "n = 12" in claims[1]
+    assert "paired t-test over the 100 test throws" in claims[0]
+
+
+def test_wilson_interval_matches_textbook_values() -> None:
+    # Wilson (1927) score interval, z = 1.96: 0/10 -> [0, 0.2775], 5/10 -> [0.2366, 0.7634]
+    # (e.g. Brown, Cai and DasGupta 2001; Newcombe 1998 table I).
+    low, high = wilson_interval(0, 10)
+    assert low == 0.0 and abs(high - 0.2775) < 5e-5
+    low, high = wilson_interval(5, 10)
+    assert abs(low - 0.2366) < 5e-5 and abs(high - 0.7634) < 5e-5
+    for caught in range(11):
+        low, high = wilson_interval(caught, 10)
+        assert 0.0 <= low <= caught / 10 <= high <= 1.0
+
+
+def test_wilson_interval_rejects_impossible_counts() -> None:
+    with pytest.raises(ValueError, match="caught"):
+        wilson_interval(11, 10)
+    with pytest.raises(ValueError, match="n:"):
+        wilson_interval(0, 0)
+
+
+def test_mcnemar_counts_discordant_pairs_and_exact_p() -> None:
+    # 10 throws: both catch 4, only the first catches 5, only the second catches 1.
+    first = [1] * 4 + [1] * 5 + [0] * 1
+    second = [1] * 4 + [0] * 5 + [1] * 1
+    test = mcnemar(first, second)
+    assert (test.b, test.c) == (5, 1)
+    # Two-sided exact: 2 * P(X <= 1 | 6, 0.5) = 2 * 7 / 64.
+    assert abs(test.p - 14 / 64) < 1e-12
+    assert mcnemar([1, 0], [1, 0]).p == 1.0
+    with pytest.raises(ValueError, match="second"):
+        mcnemar([1, 0], [1])
+
+
+def test_paired_difference_sees_a_shift_the_scatter_hides() -> None:
+    rng = np.random.default_rng(3)
+    base = rng.uniform(0.05, 0.15, 200)
+    # A 2 mm shift under 1 mm scatter is clear although the throws spread over 100 mm.
+    shifted = paired_difference(base + 0.002 + rng.normal(0, 0.001, 200), base)
+    assert shifted.significant and shifted.low < 0.002 < shifted.high
+    noise = paired_difference(base + rng.normal(0, 0.01, 200), base)
+    assert not noise.significant and noise.low < noise.mean < noise.high
+    with pytest.raises(ValueError, match="second"):
+        paired_difference([0.1, 0.2], [0.1])
 
 
 def test_dataset_cache_keys_on_parameters(tmp_path: Path) -> None:

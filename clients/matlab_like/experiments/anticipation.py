@@ -12,8 +12,10 @@
    and at ``--also-qdot`` slower ones, and prints the success table.
 
 Writes ``table_3_1_one.{csv,md}``, ``table_3_2_two``, ``table_3_3_four``,
-``mccv_summary``, ``success``, ``trials.csv`` (per trial and method), ``error_vs_neurons.png``,
-``success.png``, ``config.json`` and ``summary.json`` to ``--out``.
+``mccv_summary``, ``success`` (n, caught, rate and its 95 % Wilson interval), ``trials.csv``
+(caught or not per joint speed, method and trial), ``test_errors.csv`` (release errors per
+archetype and test throw), ``error_vs_neurons.png``, ``success.png``, ``config.json`` and
+``summary.json`` to ``--out``.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from catchsim_client.dataset import ThrowDataset, anticipation_arrays
 from catchsim_client.experiments import common
 
 ARCHETYPE_TABLES = {"one": "table_3_1_one", "two": "table_3_2_two", "four": "table_3_3_four"}
@@ -107,8 +110,9 @@ def plot_error_vs_neurons(tables: dict[str, list[dict[str, Any]]], path: Path) -
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for archetype, rows in tables.items():
         for subnet in dict.fromkeys(r["subnet"] for r in rows):
             sub = [r for r in rows if r["subnet"] == subnet]
@@ -120,27 +124,35 @@ def plot_error_vs_neurons(tables: dict[str, list[dict[str, Any]]], path: Path) -
     axes[0].set(xlabel="hidden neurons", ylabel="test position RMS error (m)")
     axes[1].set(xlabel="hidden neurons", ylabel="test velocity RMS error (m/s)")
     for ax in axes:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        common.legend_outside(ax)
     return common.save_figure(fig, path)
 
 
 def plot_success(rows: list[dict[str, Any]], path: Path) -> Path:
-    """Grouped bars: success rate of each method at each joint speed limit."""
-    fig, ax = common.new_figure()
+    """Grouped bars: success rate of each method at each joint speed limit, with 95 %
+    Wilson intervals and the throw count."""
+    fig, ax = common.new_figure(7.5)
     speeds = sorted({r["qdot_max"] for r in rows}, reverse=True)
     methods = list(dict.fromkeys(r["method"] for r in rows))
     width = 0.8 / len(methods)
     for j, method in enumerate(methods):
-        y = [
-            next(r["success"] for r in rows if r["method"] == method and r["qdot_max"] == s)
-            for s in speeds
+        sub = [
+            next(r for r in rows if r["method"] == method and r["qdot_max"] == s) for s in speeds
         ]
-        ax.bar(np.arange(len(speeds)) + j * width, y, width, label=method)
+        ax.bar(
+            np.arange(len(speeds)) + j * width,
+            [r["success"] for r in sub],
+            width,
+            yerr=common.rate_errorbars(sub),
+            capsize=3,
+            label=f"{method} ({common.trial_counts(sub)})",
+        )
     ax.set_xticks(np.arange(len(speeds)) + width * (len(methods) - 1) / 2)
     ax.set_xticklabels([f"{s:g} rad/s" for s in speeds])
-    ax.set(ylabel="success rate", ylim=(0, 1))
-    ax.legend()
+    ax.set(ylabel="success rate (95 % Wilson CI)", ylim=(0, 1))
+    common.legend_outside(ax)
     ax.grid(axis="y", alpha=0.3)
     return common.save_figure(fig, path)
 
@@ -149,25 +161,46 @@ def success_table(
     cfg: common.StudyConfig, data: common.StudyData, model: Any, speeds: list[float], out: Path
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Success of the three methods at each joint speed; per-trial CSV; bound checks."""
-    rows, per_trial = [], {}
+    rows: list[dict[str, Any]] = []
+    log: list[dict[str, Any]] = []
     for qdot in speeds:
         c = replace(cfg, qdot_max=qdot)
-        for name, strategy in common.standard_strategies(c, model).items():
-            results = common.simulate(data.trials, strategy, c, f"{name} {qdot:g} rad/s")
-            rows.append(common.success_summary(name, results, qdot_max=qdot))
-            per_trial[f"{name}@{qdot:g}"] = [bool(r.success) for r in results]
-    with (out / "trials.csv").open("w", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(["trial", *per_trial])
-        columns = zip(*per_trial.values(), strict=True)
-        writer.writerows([i, *map(int, col)] for i, col in enumerate(columns))
+        rows += common.run_methods(
+            data.trials, c, common.standard_strategies(c, model), log, qdot_max=qdot
+        )
+    common.write_trials(out, log)
+    caught = {(r["qdot_max"], r["method"], r["trial"]): r["caught"] for r in log}
     checks = {}
     for qdot in speeds:
-        oracle = np.array(per_trial[f"oracle@{qdot:g}"])
         for name in ("classical", "anticipation"):
-            beyond = np.array(per_trial[f"{name}@{qdot:g}"]) & ~oracle
-            checks[f"{name}_caught_oracle_missed@{qdot:g}"] = int(beyond.sum())
+            beyond = sum(
+                caught[qdot, name, i] and not caught[qdot, "oracle", i]
+                for i in range(len(data.trials))
+            )
+            checks[f"{name}_caught_oracle_missed@{qdot:g}"] = int(beyond)
     return rows, checks
+
+
+def write_test_errors(
+    trainings: dict[str, common.Training], test: ThrowDataset, L: int, out: Path
+) -> Path:
+    """``test_errors.csv``: each archetype's release errors throw by throw on the test set
+    (position m, velocity m/s), for paired comparisons of the archetypes."""
+    X, Y = anticipation_arrays(test, L)
+    records = []
+    for archetype, training in trainings.items():
+        diff = training.model.predict(X) - Y
+        pos, vel = np.linalg.norm(diff[:, :3], axis=1), np.linalg.norm(diff[:, 3:], axis=1)
+        records += [
+            {"archetype": archetype, "throw": i, "position_error_m": p, "velocity_error_mps": v}
+            for i, (p, v) in enumerate(zip(pos, vel, strict=True))
+        ]
+    path = out / "test_errors.csv"
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, list(records[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(records)
+    return path
 
 
 def gain(rows: list[dict[str, Any]], qdot: float) -> dict[str, float]:
@@ -198,6 +231,7 @@ def run(args: argparse.Namespace) -> int:
         summary.append(summary_row(archetype, trainings[archetype]))
     mccv_md = common.write_table(summary, out, "mccv_summary", "Best layouts and test errors")
     plot_error_vs_neurons(tables, out / "error_vs_neurons.png")
+    write_test_errors(trainings, data.test, cfg.L, out)
 
     speeds = [cfg.qdot_max, *[s for s in args.also_qdot if s != cfg.qdot_max]]
     rows, checks = success_table(cfg, data, trainings["two"].model, speeds, out)

@@ -7,7 +7,8 @@ full-data sweep chose, cross-validated on the cluster's throws only). Test and c
 throws are assigned to the nearest centroid by their true feature, so this measures what
 specialised networks could gain if the cluster were known. Per cluster: classical, the
 full-data network, the cluster's network, the oracle. Writes ``clusters.{csv,md}``,
-``clusters.png``, ``config.json``.
+``clusters.png``, ``trials.csv`` (per trial and method, ``trial`` indexing the
+cluster's throws), ``config.json``.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(FEATURES), figsize=(10, 3.6), sharey=True)
+    fig, axes = plt.subplots(1, len(FEATURES), figsize=(12, 3.6), sharey=True)
     methods = list(dict.fromkeys(r["method"] for r in rows))
     width = 0.8 / len(methods)
     for ax, feature in zip(axes, FEATURES, strict=True):
@@ -59,14 +60,16 @@ def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
                 [r["cluster"] + j * width for r in sub],
                 [r["success"] for r in sub],
                 width,
-                label=method,
+                yerr=common.rate_errorbars(sub),
+                capsize=2,
+                label=f"{method} ({common.trial_counts(sub)})",
             )
         ax.set(title=feature, xlabel="cluster", ylim=(0, 1))
         ax.set_xticks(np.arange(CLUSTERS) + width * (len(methods) - 1) / 2)
         ax.set_xticklabels([str(c) for c in range(CLUSTERS)])
         ax.grid(axis="y", alpha=0.3)
-    axes[0].set_ylabel("success rate")
-    axes[0].legend(fontsize=7)
+    axes[0].set_ylabel("success rate (95 % Wilson CI)")
+    common.legend_outside(axes[-1])
     return common.save_figure(fig, path)
 
 
@@ -79,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(full.best_layout.values())))}
     base = common.standard_strategies(cfg, full.model)
     rows = []
+    log: list[dict[str, Any]] = []
     for feature in FEATURES:
         cv_l, test_l, trial_l = _labels(feature, data.cv, [data.test, data.trials_ds], cfg.seed)
         for c in range(CLUSTERS):
@@ -100,10 +104,10 @@ def run(args: argparse.Namespace) -> int:
                 "oracle": base["oracle"],
             }
             trials = [data.trials[i] for i in np.flatnonzero(trial_l == c)]
-            for row in common.run_methods(trials, cfg, strategies, feature=feature, cluster=c):
+            for row in common.run_methods(trials, cfg, strategies, log, feature=feature, cluster=c):
                 row["cv_throws"] = int(np.sum(cv_l == c))
                 row["cluster_position_error_m"] = training.test_errors["position_error"]
                 row["cluster_velocity_error_mps"] = training.test_errors["velocity_error"]
                 rows.append(row)
     plot_clusters(rows, out / "clusters.png")
-    return common.finish(out, "clusters", "Success per cluster", rows, study.start)
+    return common.finish(out, "clusters", "Success per cluster", rows, study.start, log)

@@ -31,6 +31,7 @@ from catchsim_client.control.sim3r import CATCH_RADIUS, TrialResult, run_trials
 from catchsim_client.control.strategies import Strategy
 from catchsim_client.control.trial import Trial
 from catchsim_client.dataset import ThrowDataset, anticipation_arrays, generate
+from catchsim_client.experiments.stats import wilson_interval
 from catchsim_client.predictors.fnn import NumpyFNN
 from catchsim_client.predictors.model_io import load_model, save_model
 from catchsim_server.thrower import ThrowDistribution
@@ -386,15 +387,19 @@ def simulate(
 
 
 def success_summary(name: str, results: Sequence[TrialResult], **columns: Any) -> dict[str, Any]:
-    """One table row: method, trials, caught, success rate, mean start and catch times."""
+    """One table row: method, trials, caught, success rate with its 95 % Wilson interval
+    (``ci_low``, ``ci_high``), mean start time after the release (s)."""
     success = np.array([r.success for r in results])
     start = np.array([r.start_time - r.release_time for r in results])
+    low, high = wilson_interval(int(success.sum()), len(results))
     return {
         **columns,
         "method": name,
         "n": len(results),
         "caught": int(success.sum()),
         "success": float(success.mean()),
+        "ci_low": low,
+        "ci_high": high,
         "start_after_release_s": float(np.nanmean(start)) if np.isfinite(start).any() else np.nan,
     }
 
@@ -560,14 +565,52 @@ def run_methods(
     trials: Sequence[Trial],
     cfg: StudyConfig,
     strategies: dict[str, Strategy],
+    log: list[dict[str, Any]] | None = None,
     **columns: Any,
 ) -> list[dict[str, Any]]:
-    """Success rows of several strategies on the same trials, tagged with ``columns``."""
+    """Success rows of several strategies on the same trials, tagged with ``columns``.
+
+    ``log``, if given, gets one record per trial and method (``columns``, ``method``,
+    ``trial`` = index into ``trials``, ``caught`` 0/1): the paired outcomes the results
+    page tests methods on.
+    """
     label = " ".join(f"{k}={v}" for k, v in columns.items())
-    return [
-        success_summary(name, simulate(trials, s, cfg, f"{name} {label}".strip()), **columns)
-        for name, s in strategies.items()
-    ]
+    rows = []
+    for name, s in strategies.items():
+        results = simulate(trials, s, cfg, f"{name} {label}".strip())
+        rows.append(success_summary(name, results, **columns))
+        if log is not None:
+            log += [
+                {**columns, "method": name, "trial": i, "caught": int(r.success)}
+                for i, r in enumerate(results)
+            ]
+    return rows
+
+
+def rate_errorbars(rows: Sequence[dict[str, Any]]) -> NDArray[np.float64]:
+    """Error bar lengths ``(2, len(rows))`` below and above ``success`` from the Wilson
+    interval columns, for ``Axes.errorbar``/``Axes.bar`` ``yerr``."""
+    return np.array(
+        [[r["success"] - r["ci_low"] for r in rows], [r["ci_high"] - r["success"] for r in rows]]
+    )
+
+
+def trial_counts(rows: Sequence[dict[str, Any]]) -> str:
+    """``n = 300`` when every row has the same trial count, else ``n = 96 to 110``."""
+    counts = sorted({int(r["n"]) for r in rows})
+    return f"n = {counts[0]}" if len(counts) == 1 else f"n = {counts[0]} to {counts[-1]}"
+
+
+def legend_outside(ax: Any, title: str | None = None) -> None:
+    """Legend to the right of the axes, where it can cover no data."""
+    ax.legend(
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        fontsize=8,
+        title=title,
+        title_fontsize=8,
+        borderaxespad=0.0,
+    )
 
 
 def plot_lines(
@@ -576,27 +619,58 @@ def plot_lines(
     path: Path,
     xlabel: str,
     group: str = "method",
-    y: str = "success",
-    ylabel: str = "success rate",
 ) -> Path:
-    """One line of ``y`` against ``x`` per value of ``group``."""
-    fig, ax = new_figure()
-    for name in dict.fromkeys(r[group] for r in rows):
+    """Success rate against ``x``, one line per value of ``group``, with 95 % Wilson
+    interval error bars and each line's trial count in the legend."""
+    fig, ax = new_figure(7.5)
+    groups = list(dict.fromkeys(r[group] for r in rows))
+    # Lines at the same x are nudged apart so their error bars do not hide each other.
+    xs = sorted({r[x] for r in rows})
+    step = 0.012 * (xs[-1] - xs[0]) if len(xs) > 1 else 0.0
+    for j, name in enumerate(groups):
         sub = [r for r in rows if r[group] == name]
-        ax.plot([r[x] for r in sub], [r[y] for r in sub], marker="o", label=str(name))
-    ax.set(xlabel=xlabel, ylabel=ylabel)
-    if y == "success":
-        ax.set_ylim(0, 1.02)
+        shift = (j - (len(groups) - 1) / 2) * step
+        ax.errorbar(
+            [r[x] + shift for r in sub],
+            [r["success"] for r in sub],
+            yerr=rate_errorbars(sub),
+            marker="o",
+            ms=4,
+            capsize=3,
+            label=f"{name} ({trial_counts(sub)})",
+        )
+    ax.set(xlabel=xlabel, ylabel="success rate (95 % Wilson CI)", ylim=(0, 1.02))
     ax.grid(alpha=0.3)
-    ax.legend()
+    legend_outside(ax)
     return save_figure(fig, path)
 
 
-def finish(out: Path, name: str, title: str, rows: Sequence[dict[str, Any]], start: float) -> int:
-    """Write the study's table, print it with the wall time; the CLI's exit code."""
+def write_trials(out: Path, log: Sequence[dict[str, Any]]) -> Path:
+    """``trials.csv``: one row per trial and method (see :func:`run_methods`)."""
+    columns = list(dict.fromkeys(k for record in log for k in record))
+    path = out / "trials.csv"
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, columns, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(log)
+    return path
+
+
+def finish(
+    out: Path,
+    name: str,
+    title: str,
+    rows: Sequence[dict[str, Any]],
+    start: float,
+    log: Sequence[dict[str, Any]] | None = None,
+) -> int:
+    """Write the study's table (and ``trials.csv`` from ``log``), print it with the wall
+    time; the CLI's exit code."""
     import time
 
     print(write_table(rows, out, name, title))
+    if log:
+        write_trials(out, log)
     print(f"{time.perf_counter() - start:.1f} s -> {out}")
     return 0
 

@@ -2,13 +2,15 @@
 
 ``catchsim experiment joint_speed --out results/joint_speed [--quick]``: the same trials
 (40 dB) with every joint limited to 1 to 6 rad/s, for the three methods. Writes
-``joint_speed.{csv,md}``, ``joint_speed.png``, ``config.json``.
+``joint_speed.{csv,md}``, ``joint_speed.png``, ``trials.csv`` (per trial and method),
+``config.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+from typing import Any
 
 from catchsim_client.experiments import common
 
@@ -26,11 +28,14 @@ def run(args: argparse.Namespace) -> int:
     study = common.begin(args)
     out, cfg, data = study.out, study.cfg, study.data
     model = study.training().model
-    rows = []
+    rows: list[dict[str, Any]] = []
+    log: list[dict[str, Any]] = []
     for qdot in QUICK_SPEEDS if cfg.quick else SPEEDS:
         c = replace(cfg, qdot_max=qdot)
         rows += common.run_methods(
-            data.trials, c, common.standard_strategies(c, model), qdot_max=qdot
+            data.trials, c, common.standard_strategies(c, model), log, qdot_max=qdot
         )
     common.plot_lines(rows, "qdot_max", out / "joint_speed.png", "joint speed limit (rad/s)")
-    return common.finish(out, "joint_speed", "Success against joint speed limit", rows, study.start)
+    return common.finish(
+        out, "joint_speed", "Success against joint speed limit", rows, study.start, log
+    )

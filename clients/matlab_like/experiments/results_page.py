@@ -15,6 +15,8 @@ import json
 import shutil
 from pathlib import Path
 
+from catchsim_client.experiments import common, stats
+
 STUDIES = (
     ("anticipation", "Chapter 3: networks and catching success"),
     ("lcurve", "Chapter 3: error against L (figure 3.6)"),
@@ -49,24 +51,85 @@ def read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-def claims(folder: Path) -> list[str]:
-    """The issue's qualitative claims, checked against the anticipation study's tables."""
-    lines = []
+def _rate(row: dict[str, str]) -> str:
+    """``0.928 [0.903, 0.947], n = 500`` from a success-table row."""
+    return (
+        f"{float(row['success']):.3f} [{float(row['ci_low']):.3f}, {float(row['ci_high']):.3f}], "
+        f"n = {row['n']}"
+    )
+
+
+def _overlap(first: dict[str, str], second: dict[str, str]) -> bool:
+    """Whether two rows' 95 % Wilson intervals overlap."""
+    return float(first["ci_low"]) <= float(second["ci_high"]) and float(second["ci_low"]) <= float(
+        first["ci_high"]
+    )
+
+
+def outcomes(log: list[dict[str, str]], match: dict[str, str]) -> list[bool]:
+    """Caught or not, in trial order, of the ``trials.csv`` records matching ``match``."""
+    sub = [r for r in log if all(r[k] == v for k, v in match.items())]
+    return [r["caught"] == "1" for r in sorted(sub, key=lambda r: int(r["trial"]))]
+
+
+def archetype_claim(folder: Path) -> str:
+    """Two against one network on position error, paired over the test throws."""
     summary = {r["archetype"]: r for r in read_csv(folder / "mccv_summary.csv")}
     one, two = (float(summary[a]["position_error_m"]) for a in ("one", "two"))
-    lines.append(
-        f"- Two networks beat one on position error: **{'yes' if two < one else 'no'}** "
-        f"({two:.3g} m against {one:.3g} m; dissertation 2.44e-2 against 3.55e-2)."
+    head = (
+        f"- Two networks against one on position error: {two:.4f} m against {one:.4f} m "
+        "(dissertation 2.44e-2 against 3.55e-2)"
     )
+    if not (folder / "test_errors.csv").is_file():
+        return head + "; no per-throw errors (`test_errors.csv`), so no test of the difference."
+    errors = read_csv(folder / "test_errors.csv")
+    per = {
+        a: [float(r["position_error_m"]) for r in errors if r["archetype"] == a]
+        for a in ("one", "two")
+    }
+    d = stats.paired_difference(per["two"], per["one"])
+    if not d.significant:
+        verdict = "**level within noise**"
+    else:
+        verdict = f"**{'two' if d.mean < 0 else 'one'} better**"
+    return (
+        f"{head}: {verdict} (two - one = {1e3 * d.mean:+.2f} mm, 95 % CI "
+        f"[{1e3 * d.low:+.2f}, {1e3 * d.high:+.2f}] mm, paired t-test over the {d.n} test "
+        f"throws, p = {d.p:.2g})."
+    )
+
+
+def claims(folder: Path) -> list[str]:
+    """The issue's qualitative claims, checked against the anticipation study's tables.
+
+    Rates carry their 95 % Wilson interval and throw count; anticipation against classical
+    is tested pairwise on the shared throws (exact McNemar) when ``trials.csv`` is there.
+    """
+    lines = [archetype_claim(folder)]
     rows = read_csv(folder / "success.csv")
+    log = read_csv(folder / "trials.csv") if (folder / "trials.csv").is_file() else []
     for qdot in dict.fromkeys(r["qdot_max"] for r in rows):
-        rate = {r["method"]: float(r["success"]) for r in rows if r["qdot_max"] == qdot}
-        a, c, o = rate["anticipation"], rate["classical"], rate["oracle"]
+        row = {r["method"]: r for r in rows if r["qdot_max"] == qdot}
+        a, c, o = (float(row[m]["success"]) for m in ("anticipation", "classical", "oracle"))
         rel = (a - c) / c if c else float("nan")
+        intervals = (
+            "the 95 % intervals overlap"
+            if _overlap(row["anticipation"], row["classical"])
+            else "outside each other's 95 % intervals"
+        )
+        paired = ""
+        if log:
+            test = stats.mcnemar(
+                outcomes(log, {"qdot_max": qdot, "method": "anticipation"}),
+                outcomes(log, {"qdot_max": qdot, "method": "classical"}),
+            )
+            word = "significant" if test.p < 0.05 else "not significant"
+            paired = f"; paired on the same throws: {test.text()}, **{word}** at 5 %"
         lines.append(
-            f"- At {float(qdot):g} rad/s: anticipation {a:.3f}, classical {c:.3f}, oracle "
-            f"{o:.3f}; anticipation - classical = {100 * (a - c):+.1f} points "
-            f"({100 * rel:+.1f} % relative); oracle bounds both: "
+            f"- At {float(qdot):g} rad/s: anticipation {_rate(row['anticipation'])}; classical "
+            f"{_rate(row['classical'])}; oracle {_rate(row['oracle'])}. Anticipation - "
+            f"classical = {100 * (a - c):+.1f} points ({100 * rel:+.1f} % relative), "
+            f"{intervals}{paired}; oracle bounds both: "
             f"**{'yes' if o >= max(a, c) else 'no'}**."
         )
     checks = json.loads((folder / "summary.json").read_text())["bound_checks"]
@@ -76,6 +139,58 @@ def claims(folder: Path) -> list[str]:
         f"({', '.join(f'{k}: {v}' for k, v in checks.items())})."
     )
     return lines
+
+
+PAIRS: dict[str, tuple[tuple[str, ...], dict[str, str], dict[str, str]]] = {
+    "joint_speed": (("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),
+    "snr": (("snr_db",), {"method": "anticipation"}, {"method": "classical"}),
+    "switching": (
+        ("samples",),
+        {"method": "anticipation (switch k)"},
+        {"method": "classical (start m)"},
+    ),
+    "window": ((), {"L": "30"}, {"L": "20"}),
+    "clusters": (
+        ("feature", "cluster"),
+        {"method": "anticipation (cluster)"},
+        {"method": "anticipation (all data)"},
+    ),
+    "static_thrower": (
+        ("thrower",),
+        {"method": "anticipation (static net)"},
+        {"method": "anticipation (varied net)"},
+    ),
+}
+"""Per study: the columns that group the throws, and the two methods compared in each group."""
+
+
+def paired_rows(name: str, folder: Path) -> list[dict[str, object]]:
+    """Exact McNemar tests of a study's two compared methods, group by group."""
+    if name not in PAIRS or not (folder / "trials.csv").is_file():
+        return []
+    group, first, second = PAIRS[name]
+    log = read_csv(folder / "trials.csv")
+    rows: list[dict[str, object]] = []
+    for values in dict.fromkeys(tuple(r[g] for g in group) for r in log):
+        where = dict(zip(group, values, strict=True))
+        a, b = outcomes(log, {**where, **first}), outcomes(log, {**where, **second})
+        if not a or len(a) != len(b):
+            continue
+        test = stats.mcnemar(a, b)
+        rows.append(
+            {
+                **where,
+                "first": ", ".join(first.values()),
+                "second": ", ".join(second.values()),
+                "n": len(a),
+                "difference_points": round(100 * (sum(a) - sum(b)) / len(a), 1),
+                "b": test.b,
+                "c": test.c,
+                "p": float(f"{test.p:.2g}"),
+                "at 5 %": "significant" if test.p < 0.05 else "within noise",
+            }
+        )
+    return rows
 
 
 def parameters(folder: Path) -> list[str]:
@@ -133,6 +248,17 @@ def study_section(name: str, title: str, folder: Path, figures: Path) -> list[st
     for md in sorted(folder.glob("*.md")):
         text = md.read_text().replace("## ", "### ", 1)
         lines += [text, ""]
+    pairs = paired_rows(name, folder)
+    if pairs:
+        lines += [
+            "### Paired tests on the same throws",
+            "",
+            "first - second in points; b = throws only the first caught, c = only the "
+            "second; exact McNemar p (binomial test of b out of b + c at 0.5).",
+            "",
+            common.markdown_table(pairs, list(pairs[0])),
+            "",
+        ]
     for png in sorted(folder.glob("*.png")):
         target = figures / f"{name}_{png.name}"
         shutil.copyfile(png, target)
@@ -155,7 +281,12 @@ def render(source: Path, out: Path) -> str:
         "```",
         "",
         "(add `--quick` to each study for a smoke run). Tables are copies of the CSV/Markdown "
-        "files each study writes; the dissertation's numbers are those of METHOD.md.",
+        "files each study writes; the dissertation's numbers are those of METHOD.md. "
+        "Every success rate comes with its trial count `n` and its 95 % Wilson score "
+        "interval (`ci_low`, `ci_high`; error bars in the figures). Methods run on the same "
+        "throws and noise, so differences between them are tested pairwise (exact McNemar "
+        "test on the throws where they disagree, `trials.csv` of each study): two "
+        "overlapping intervals do not by themselves mean the difference is noise.",
         "",
     ]
     if head.is_dir():

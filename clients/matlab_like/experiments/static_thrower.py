@@ -7,13 +7,14 @@ speed and aim still vary) against the varied thrower of the other studies (3 to 
 catching success of both on the static trials and of the static network on the varied
 trials (does a network that saw one thrower position generalise?). The static network
 uses the layouts the varied data's sweep chose. Writes ``static_thrower.{csv,md}``,
-``config.json``.
+``trials.csv`` (per trial and method), ``config.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+from typing import Any
 
 from catchsim_client.control.strategies import AnticipationStrategy
 from catchsim_client.dataset import anticipation_arrays
@@ -55,13 +56,16 @@ def run(args: argparse.Namespace) -> int:
         "oracle": base["oracle"],
     }
     rows = []
+    log: list[dict[str, Any]] = []
     for thrower, data in (("static", static), ("varied", varied)):
         X, Y = anticipation_arrays(data.test, cfg.L)
-        for row in common.run_methods(data.trials, cfg, strategies, thrower=thrower):
+        for row in common.run_methods(data.trials, cfg, strategies, log, thrower=thrower):
             trained = row["method"].partition("(")[2].partition(" net")[0]
             if trained:
                 errors = release_errors(models[trained].model.predict(X), Y)
                 row["position_error_m"] = errors["position_error"]
                 row["velocity_error_mps"] = errors["velocity_error"]
             rows.append(row)
-    return common.finish(out, "static_thrower", "Static against varied thrower", rows, study.start)
+    return common.finish(
+        out, "static_thrower", "Static against varied thrower", rows, study.start, log
+    )

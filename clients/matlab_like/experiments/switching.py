@@ -4,12 +4,13 @@
 method's start sample m (flight samples before the arm moves) and the anticipation
 method's switch sample k (flight samples before the classical fit replaces the network's
 prediction), each swept over 3 to 30 samples at 40 dB. Writes ``switching.{csv,md}``,
-``switching.png``, ``config.json``.
+``switching.png``, ``trials.csv`` (per trial and method), ``config.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from catchsim_client.control.strategies import AnticipationStrategy, ClassicalStrategy
 from catchsim_client.experiments import common
@@ -28,7 +29,8 @@ def run(args: argparse.Namespace) -> int:
     study = common.begin(args)
     out, cfg, data = study.out, study.cfg, study.data
     model = study.training().model
-    rows = []
+    rows: list[dict[str, Any]] = []
+    log: list[dict[str, Any]] = []
     for n in QUICK_SAMPLES if cfg.quick else SAMPLES:
         strategies = {
             "classical (start m)": ClassicalStrategy(n),
@@ -36,8 +38,8 @@ def run(args: argparse.Namespace) -> int:
                 common.FNNRelease(model), n, start_on=cfg.L
             ),
         }
-        rows += common.run_methods(data.trials, cfg, strategies, samples=n)
+        rows += common.run_methods(data.trials, cfg, strategies, log, samples=n)
     common.plot_lines(rows, "samples", out / "switching.png", "flight samples (m or k)")
     return common.finish(
-        out, "switching", "Success against start sample m / switch k", rows, study.start
+        out, "switching", "Success against start sample m / switch k", rows, study.start, log
     )

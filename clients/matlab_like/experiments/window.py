@@ -3,12 +3,13 @@
 ``catchsim experiment window --out results/window [--quick]``: the two-network
 cross-validation sweep with L = 20 and with L = 30 phase-A samples (the anticipation
 method then starts 10 samples later), test errors and catching success at 40 dB. Writes
-``window.{csv,md}``, ``config.json``.
+``window.{csv,md}``, ``trials.csv`` (per trial), ``config.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from catchsim_client.control.strategies import AnticipationStrategy
 from catchsim_client.experiments import common
@@ -26,10 +27,11 @@ def run(args: argparse.Namespace) -> int:
     study = common.begin(args)
     out, cfg, data = study.out, study.cfg, study.data
     rows = []
+    log: list[dict[str, Any]] = []
     for L in WINDOWS:
         training = study.training(L)
         strategy = AnticipationStrategy(common.FNNRelease(training.model), cfg.switch_k, L)
-        row = common.run_methods(data.trials, cfg, {"anticipation": strategy}, L=L)[0]
+        row = common.run_methods(data.trials, cfg, {"anticipation": strategy}, log, L=L)[0]
         rows.append(
             {
                 **row,
@@ -38,4 +40,6 @@ def run(args: argparse.Namespace) -> int:
                 "velocity_error_mps": training.test_errors["velocity_error"],
             }
         )
-    return common.finish(out, "window", "L = 20 against L = 30 hand samples", rows, study.start)
+    return common.finish(
+        out, "window", "L = 20 against L = 30 hand samples", rows, study.start, log
+    )
