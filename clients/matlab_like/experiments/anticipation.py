@@ -151,7 +151,7 @@ def plot_success(rows: list[dict[str, Any]], path: Path) -> Path:
         )
     ax.set_xticks(np.arange(len(speeds)) + width * (len(methods) - 1) / 2)
     ax.set_xticklabels([f"{s:g} rad/s" for s in speeds])
-    ax.set(ylabel="success rate (95 % Wilson CI)", ylim=(0, 1))
+    ax.set(ylabel="success rate (95 % Wilson CI)", ylim=(0, 1.05))
     common.legend_outside(ax)
     ax.grid(axis="y", alpha=0.3)
     return common.save_figure(fig, path)

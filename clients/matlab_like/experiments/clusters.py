@@ -62,11 +62,13 @@ def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
                 width,
                 yerr=common.rate_errorbars(sub),
                 capsize=2,
-                label=f"{method} ({common.trial_counts(sub)})",
+                label=method,
             )
-        ax.set(title=feature, xlabel="cluster", ylim=(0, 1))
+        ax.set(title=feature, xlabel="cluster", ylim=(0, 1.05))
         ax.set_xticks(np.arange(CLUSTERS) + width * (len(methods) - 1) / 2)
-        ax.set_xticklabels([str(c) for c in range(CLUSTERS)])
+        # Every method runs on the cluster's throws, so the count goes under the cluster.
+        counts = {r["cluster"]: r["n"] for r in rows if r["feature"] == feature}
+        ax.set_xticklabels([f"{c}\nn = {counts[c]}" for c in range(CLUSTERS)])
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("success rate (95 % Wilson CI)")
     common.legend_outside(axes[-1])

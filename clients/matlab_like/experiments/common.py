@@ -639,7 +639,7 @@ def plot_lines(
             capsize=3,
             label=f"{name} ({trial_counts(sub)})",
         )
-    ax.set(xlabel=xlabel, ylabel="success rate (95 % Wilson CI)", ylim=(0, 1.02))
+    ax.set(xlabel=xlabel, ylabel="success rate (95 % Wilson CI)", ylim=(0, 1.05))
     ax.grid(alpha=0.3)
     legend_outside(ax)
     return save_figure(fig, path)
