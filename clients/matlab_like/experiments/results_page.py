@@ -123,8 +123,7 @@ def claims(folder: Path) -> list[str]:
                 outcomes(log, {"qdot_max": qdot, "method": "anticipation"}),
                 outcomes(log, {"qdot_max": qdot, "method": "classical"}),
             )
-            word = "significant" if test.p < 0.05 else "not significant"
-            paired = f"; paired on the same throws: {test.text()}, **{word}** at 5 %"
+            paired = f"; paired on the same throws: {test.text()}, **{_verdict(test.p)}** at 5 %"
         lines.append(
             f"- At {float(qdot):g} rad/s: anticipation {_rate(row['anticipation'])}; classical "
             f"{_rate(row['classical'])}; oracle {_rate(row['oracle'])}. Anticipation - "
@@ -141,56 +140,72 @@ def claims(folder: Path) -> list[str]:
     return lines
 
 
-PAIRS: dict[str, tuple[tuple[str, ...], dict[str, str], dict[str, str]]] = {
-    "joint_speed": (("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),
-    "snr": (("snr_db",), {"method": "anticipation"}, {"method": "classical"}),
+Pair = tuple[tuple[str, ...], dict[str, str], dict[str, str]]
+PAIRS: dict[str, tuple[Pair, ...]] = {
+    "joint_speed": ((("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),),
+    "snr": ((("snr_db",), {"method": "anticipation"}, {"method": "classical"}),),
     "switching": (
-        ("samples",),
-        {"method": "anticipation (switch k)"},
-        {"method": "classical (start m)"},
+        (
+            ("samples",),
+            {"method": "anticipation (switch k)"},
+            {"method": "classical (start m)"},
+        ),
     ),
-    "window": ((), {"L": "30"}, {"L": "20"}),
+    "window": (((), {"L": "30"}, {"L": "20"}),),
     "clusters": (
-        ("feature", "cluster"),
-        {"method": "anticipation (cluster)"},
-        {"method": "anticipation (all data)"},
+        (
+            ("feature", "cluster"),
+            {"method": "anticipation (cluster)"},
+            {"method": "anticipation (all data)"},
+        ),
     ),
     "static_thrower": (
-        ("thrower",),
-        {"method": "anticipation (static net)"},
-        {"method": "anticipation (varied net)"},
+        (
+            ("thrower",),
+            {"method": "anticipation (static net)"},
+            {"method": "anticipation (varied net)"},
+        ),
+        (("thrower",), {"method": "anticipation (static net)"}, {"method": "classical"}),
     ),
 }
 """Per study: the columns that group the throws, and the two methods compared in each group."""
 
 
+def _label(match: dict[str, str]) -> str:
+    return ", ".join(v if k == "method" else f"{k} = {v}" for k, v in match.items())
+
+
 def paired_rows(name: str, folder: Path) -> list[dict[str, object]]:
-    """Exact McNemar tests of a study's two compared methods, group by group."""
+    """Exact McNemar tests of a study's compared methods, group by group."""
     if name not in PAIRS or not (folder / "trials.csv").is_file():
         return []
-    group, first, second = PAIRS[name]
     log = read_csv(folder / "trials.csv")
     rows: list[dict[str, object]] = []
-    for values in dict.fromkeys(tuple(r[g] for g in group) for r in log):
-        where = dict(zip(group, values, strict=True))
-        a, b = outcomes(log, {**where, **first}), outcomes(log, {**where, **second})
-        if not a or len(a) != len(b):
-            continue
-        test = stats.mcnemar(a, b)
-        rows.append(
-            {
-                **where,
-                "first": ", ".join(first.values()),
-                "second": ", ".join(second.values()),
-                "n": len(a),
-                "difference_points": round(100 * (sum(a) - sum(b)) / len(a), 1),
-                "b": test.b,
-                "c": test.c,
-                "p": float(f"{test.p:.2g}"),
-                "at 5 %": "significant" if test.p < 0.05 else "within noise",
-            }
-        )
+    for group, first, second in PAIRS[name]:
+        for values in dict.fromkeys(tuple(r[g] for g in group) for r in log):
+            where = dict(zip(group, values, strict=True))
+            a, b = outcomes(log, {**where, **first}), outcomes(log, {**where, **second})
+            if not a or len(a) != len(b):
+                continue
+            test = stats.mcnemar(a, b)
+            rows.append(
+                {
+                    **where,
+                    "first": _label(first),
+                    "second": _label(second),
+                    "n": len(a),
+                    "difference_points": round(100 * (sum(a) - sum(b)) / len(a), 1),
+                    "b": test.b,
+                    "c": test.c,
+                    "p": float(f"{test.p:.2g}"),
+                    "at 5 %": _verdict(test.p),
+                }
+            )
     return rows
+
+
+def _verdict(p: float) -> str:
+    return "significant" if p < 0.05 else "within noise"
 
 
 def parameters(folder: Path) -> list[str]:
