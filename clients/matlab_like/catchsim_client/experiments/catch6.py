@@ -13,7 +13,7 @@ trained on this scene's thrower, sampled at the camera's rate, with line-fit vel
 the server's tracker gives them; the in-flight fit from switch sample k on) and ``oracle``
 (the true flight from ``get_ground_truth``, same controller). Perception rows: ``camera``
 (the scene as it is) and, for comparison, ``ideal`` (``--camera ideal``: true positions,
-same ray-test dropouts, METHOD's 40 dB AWGN instead of the depth-noise model).
+same ray-test dropouts, method.md's 40 dB AWGN instead of the depth-noise model).
 
 Writes ``trials.csv``, ``success.{csv,md}`` (n, catches, rate, 95 % Wilson interval),
 ``timing.md``, ``example_path.png`` (3-D), ``joints.png``, ``dmp_goals.png``,
@@ -54,7 +54,7 @@ QUICK_TRIALS = 20
 DEFAULT_TRIALS = 200
 L_CAMERA = 10
 """Phase-A samples of the network input at 30 Hz: phase A lasts 0.4 to 0.7 s, 12 to 21
-frames, so 10 (0.33 s) is the longest window every throw has (METHOD's L = 20 is at 100 Hz)."""
+frames, so 10 (0.33 s) is the longest window every throw has (method.md's L = 20 is at 100 Hz)."""
 METHODS = ("classical", "anticipation", "oracle")
 PERCEPTIONS = ("camera", "ideal")
 
