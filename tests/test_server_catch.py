@@ -32,6 +32,11 @@ def test_quick_server_catch_is_deterministic_and_the_oracle_catches(tmp_path: Pa
     oracle_inside = [r for r in rows if r["method"] == "oracle" and r["inside_aim"] == "1"]
     assert any(r["caught"] == "1" for r in oracle_inside)
     assert (a / "trial_path.png").stat().st_size > 0
+    with (a / "success.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    for row in table:
+        n, caught = int(row["n"]), int(row["caught"])
+        assert n == 4 and float(row["ci_low"]) <= caught / n <= float(row["ci_high"])
 
 
 def _sample(hand: np.ndarray, ball: np.ndarray, velocity: np.ndarray) -> dict:

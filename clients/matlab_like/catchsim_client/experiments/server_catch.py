@@ -34,6 +34,7 @@ from tqdm import tqdm
 
 from catchsim_client.experiments import common
 from catchsim_client.experiments.server_trial import TrialLog
+from catchsim_client.experiments.stats import wilson_interval
 
 if TYPE_CHECKING:
     from catchsim_client.control.strategies import Strategy
@@ -235,21 +236,28 @@ def write_trials(rows: list[dict[str, Any]], path: Path) -> Path:
 
 
 def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per method: trials, catches and rate on the server and in the kinematic simulation."""
+    """Per method: trials, catches, rate and its 95 % Wilson interval, on the server and in
+    the kinematic simulation."""
     table = []
     for name in dict.fromkeys(r["method"] for r in rows):
         sub = [r for r in rows if r["method"] == name]
         n = len(sub)
         caught = sum(r["caught"] for r in sub)
         kin = sum(r["kinematic_caught"] for r in sub)
+        low, high = wilson_interval(caught, n)
+        kin_low, kin_high = wilson_interval(kin, n)
         table.append(
             {
                 "method": name,
                 "n": n,
                 "caught": caught,
                 "success": caught / n,
+                "ci_low": low,
+                "ci_high": high,
                 "kinematic_caught": kin,
                 "kinematic_success": kin / n,
+                "kinematic_ci_low": kin_low,
+                "kinematic_ci_high": kin_high,
                 "deflected_by_arm": sum(r["deflected"] for r in sub),
             }
         )
