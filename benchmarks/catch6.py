@@ -16,7 +16,6 @@ import time
 
 from catchsim_client.control.strategies import ClassicalStrategy, OraclePredictor
 from catchsim_client.embedded import EmbeddedServer
-from catchsim_client.experiments import common
 from catchsim_client.experiments.catch6 import (
     SCENE,
     ServerRun,
@@ -25,6 +24,7 @@ from catchsim_client.experiments.catch6 import (
     timing_rows,
     trial_seeds,
 )
+from catchsim_client.experiments.tables import markdown_table
 from catchsim_server.scene import load_scene
 
 
@@ -41,7 +41,7 @@ def main() -> None:
         run = ServerRun(logs, time.perf_counter() - tic, 0.0)
     rows = timing_rows({"camera": run})
     print(f"## 6-DOF catch per control step ({cpu_name()}, {os.cpu_count()} logical cores)\n")
-    print(common.markdown_table(rows, list(rows[0])))
+    print(markdown_table(rows, list(rows[0])))
 
 
 if __name__ == "__main__":

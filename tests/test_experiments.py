@@ -13,8 +13,10 @@ from catchsim_client.control.oracle import BoundOracle
 from catchsim_client.control.sim3r import simulate_trial
 from catchsim_client.control.strategies import OraclePredictor
 from catchsim_client.control.trial import Trial
-from catchsim_client.experiments import common, results_page
+from catchsim_client.experiments import results_page
+from catchsim_client.experiments.cache import cached_dataset
 from catchsim_client.experiments.stats import mcnemar, paired_difference, wilson_interval
+from catchsim_client.experiments.study_config import throw_distribution
 from catchsim_client.predictors.parabola import Parabola
 
 
@@ -97,10 +99,10 @@ def test_paired_difference_sees_a_shift_the_scatter_hides() -> None:
 
 
 def test_dataset_cache_keys_on_parameters(tmp_path: Path) -> None:
-    dist, _ = common.throw_distribution()
-    first = common.cached_dataset(tmp_path, 5, 1, dist, 40.0)
-    again = common.cached_dataset(tmp_path, 5, 1, dist, 40.0)
-    other = common.cached_dataset(tmp_path, 5, 2, dist, 40.0)
+    dist, _ = throw_distribution()
+    first = cached_dataset(tmp_path, 5, 1, dist, 40.0)
+    again = cached_dataset(tmp_path, 5, 1, dist, 40.0)
+    other = cached_dataset(tmp_path, 5, 2, dist, 40.0)
     np.testing.assert_array_equal(first.flight, again.flight)
     assert not np.array_equal(first.release, other.release)
     assert len(list((tmp_path / "datasets").iterdir())) == 2

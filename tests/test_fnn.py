@@ -255,7 +255,7 @@ def test_model_cache_key_covers_every_trainer_module():
     from pathlib import Path
 
     from catchsim_client import predictors
-    from catchsim_client.experiments.common import TRAINER_MODULES
+    from catchsim_client.experiments.cache import TRAINER_MODULES
 
     folder = Path(predictors.__file__).parent
     seen, todo = set(), ["mccv"]

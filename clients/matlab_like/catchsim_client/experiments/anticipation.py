@@ -31,7 +31,29 @@ from typing import Any
 import numpy as np
 
 from catchsim_client.dataset import ThrowDataset, anticipation_arrays
-from catchsim_client.experiments import common
+from catchsim_client.experiments.cache import Training, cached_training
+from catchsim_client.experiments.figures import (
+    legend_outside,
+    new_figure,
+    rate_errorbars,
+    save_figure,
+    trial_counts,
+)
+from catchsim_client.experiments.study import (
+    StudyData,
+    load_study,
+    run_methods,
+    standard_strategies,
+)
+from catchsim_client.experiments.study_config import (
+    StudyConfig,
+    add_common_arguments,
+    config_from_args,
+    describe,
+    throw_distribution,
+    write_config,
+)
+from catchsim_client.experiments.tables import write_table, write_trials
 
 ARCHETYPE_TABLES = {"one": "table_3_1_one", "two": "table_3_2_two", "four": "table_3_3_four"}
 DISSERTATION = {
@@ -44,7 +66,7 @@ DISSERTATION = {
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment anticipation``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
     parser.add_argument(
         "--also-qdot",
         type=float,
@@ -54,7 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def layout_rows(training: common.Training) -> list[dict[str, Any]]:
+def layout_rows(training: Training) -> list[dict[str, Any]]:
     """Per (sub-network, neurons): best-fold validation and test errors, RMS by group.
 
     ``pos_rms`` (m) and ``vel_rms`` (m/s) are the root of the summed per-axis test MSE
@@ -85,7 +107,7 @@ def layout_rows(training: common.Training) -> list[dict[str, Any]]:
     return rows
 
 
-def summary_row(archetype: str, training: common.Training) -> dict[str, Any]:
+def summary_row(archetype: str, training: Training) -> dict[str, Any]:
     """Best layout and test errors beside the dissertation's."""
     e = training.test_errors
     ref = DISSERTATION[archetype]
@@ -126,14 +148,14 @@ def plot_error_vs_neurons(tables: dict[str, list[dict[str, Any]]], path: Path) -
     for ax in axes:
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
-        common.legend_outside(ax)
-    return common.save_figure(fig, path)
+        legend_outside(ax)
+    return save_figure(fig, path)
 
 
 def plot_success(rows: list[dict[str, Any]], path: Path) -> Path:
     """Grouped bars: success rate of each method at each joint speed limit, with 95 %
     Wilson intervals and the throw count."""
-    fig, ax = common.new_figure(7.5)
+    fig, ax = new_figure(7.5)
     speeds = sorted({r["qdot_max"] for r in rows}, reverse=True)
     methods = list(dict.fromkeys(r["method"] for r in rows))
     width = 0.8 / len(methods)
@@ -145,30 +167,28 @@ def plot_success(rows: list[dict[str, Any]], path: Path) -> Path:
             np.arange(len(speeds)) + j * width,
             [r["success"] for r in sub],
             width,
-            yerr=common.rate_errorbars(sub),
+            yerr=rate_errorbars(sub),
             capsize=3,
-            label=f"{method} ({common.trial_counts(sub)})",
+            label=f"{method} ({trial_counts(sub)})",
         )
     ax.set_xticks(np.arange(len(speeds)) + width * (len(methods) - 1) / 2)
     ax.set_xticklabels([f"{s:g} rad/s" for s in speeds])
     ax.set(ylabel="success rate (95 % Wilson CI)", ylim=(0, 1.05))
-    common.legend_outside(ax)
+    legend_outside(ax)
     ax.grid(axis="y", alpha=0.3)
-    return common.save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def success_table(
-    cfg: common.StudyConfig, data: common.StudyData, model: Any, speeds: list[float], out: Path
+    cfg: StudyConfig, data: StudyData, model: Any, speeds: list[float], out: Path
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Success of the three methods at each joint speed; per-trial CSV; bound checks."""
     rows: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     for qdot in speeds:
         c = replace(cfg, qdot_max=qdot)
-        rows += common.run_methods(
-            data.trials, c, common.standard_strategies(c, model), log, qdot_max=qdot
-        )
-    common.write_trials(out, log)
+        rows += run_methods(data.trials, c, standard_strategies(c, model), log, qdot_max=qdot)
+    write_trials(out, log)
     caught = {(r["qdot_max"], r["method"], r["trial"]): r["caught"] for r in log}
     checks = {}
     for qdot in speeds:
@@ -182,7 +202,7 @@ def success_table(
 
 
 def write_test_errors(
-    trainings: dict[str, common.Training], test: ThrowDataset, L: int, out: Path
+    trainings: dict[str, Training], test: ThrowDataset, L: int, out: Path
 ) -> Path:
     """``test_errors.csv``: each archetype's release errors throw by throw on the test set
     (position m, velocity m/s), for paired comparisons of the archetypes."""
@@ -214,28 +234,28 @@ def run(args: argparse.Namespace) -> int:
     """``catchsim experiment anticipation``: tables 3.1-3.3 and the success table."""
     start = time.perf_counter()
     out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
-    dist, source = common.throw_distribution()
-    print(common.describe(cfg, source))
-    data = common.load_study(cfg, cache, dist, source)
-    common.write_config(cfg, dist, source, out)
+    cfg = config_from_args(args)
+    dist, source = throw_distribution()
+    print(describe(cfg, source))
+    data = load_study(cfg, cache, dist, source)
+    write_config(cfg, dist, source, out)
 
     trainings, tables, summary = {}, {}, []
     for archetype, name in ARCHETYPE_TABLES.items():
         print(f"cross-validation sweep: {archetype} network(s)")
-        trainings[archetype] = common.cached_training(
+        trainings[archetype] = cached_training(
             cache, data.cv, data.test, archetype, cfg.L, cfg.sweep(), cfg.train_workers
         )
         tables[archetype] = layout_rows(trainings[archetype])
-        common.write_table(tables[archetype], out, name, f"{name}: {archetype} archetype")
+        write_table(tables[archetype], out, name, f"{name}: {archetype} archetype")
         summary.append(summary_row(archetype, trainings[archetype]))
-    mccv_md = common.write_table(summary, out, "mccv_summary", "Best layouts and test errors")
+    mccv_md = write_table(summary, out, "mccv_summary", "Best layouts and test errors")
     plot_error_vs_neurons(tables, out / "error_vs_neurons.png")
     write_test_errors(trainings, data.test, cfg.L, out)
 
     speeds = [cfg.qdot_max, *[s for s in args.also_qdot if s != cfg.qdot_max]]
     rows, checks = success_table(cfg, data, trainings["two"].model, speeds, out)
-    success_md = common.write_table(rows, out, "success", "Catching success")
+    success_md = write_table(rows, out, "success", "Catching success")
     plot_success(rows, out / "success.png")
     gains = {f"{s:g}": gain(rows, s) for s in speeds}
     elapsed = time.perf_counter() - start

@@ -37,8 +37,17 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from catchsim_client.experiments import common
+from catchsim_client.experiments.cache import cached_dataset, cached_training
 from catchsim_client.experiments.catch6_trial import Catch6Log
+from catchsim_client.experiments.figures import save_figure
+from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.study_config import (
+    StudyConfig,
+    add_common_arguments,
+    config_from_args,
+    write_config,
+)
+from catchsim_client.experiments.tables import write_table
 
 if TYPE_CHECKING:
     from catchsim_client.control.strategies import Strategy
@@ -61,7 +70,7 @@ PERCEPTIONS = ("camera", "ideal")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment catch6``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
     parser.add_argument(
         "--connect",
         metavar="ENDPOINT",
@@ -99,23 +108,23 @@ def write_ideal_scene(out: Path) -> Path:
     return path
 
 
-def study_config(args: argparse.Namespace, scene: Scene) -> common.StudyConfig:
+def study_config(args: argparse.Namespace, scene: Scene) -> StudyConfig:
     """The shared study configuration at this scene's camera rate and window."""
-    cfg = common.config_from_args(args)
+    cfg = config_from_args(args)
     return replace(cfg, rate_hz=float(scene.camera.rate_hz), L=L_CAMERA)
 
 
 def train_model(
-    cfg: common.StudyConfig, cache: Path, dist: ThrowDistribution
+    cfg: StudyConfig, cache: Path, dist: ThrowDistribution
 ) -> tuple[NumpyFNN, dict[str, Any]]:
     """The two-network FNN on this thrower at the camera rate, line-fit velocities (cached)."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
-    cv = common.cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
-    test = common.cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
+    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
+    test = cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
     print(f"two-network FNN for {SCENE} at {cfg.rate_hz:g} Hz, L = {cfg.L} (cache {cache})")
-    t = common.cached_training(
+    t = cached_training(
         cache,
         with_fit_velocities(cv),
         with_fit_velocities(test),
@@ -127,7 +136,7 @@ def train_model(
     return t.model, {"best_layout": t.best_layout, **t.test_errors}
 
 
-def strategies(cfg: common.StudyConfig, model: NumpyFNN) -> dict[str, Strategy]:
+def strategies(cfg: StudyConfig, model: NumpyFNN) -> dict[str, Strategy]:
     """Classical, anticipation and the true flight (stateless, shared by every throw)."""
     from catchsim_client.control.strategies import (
         AnticipationStrategy,
@@ -137,9 +146,7 @@ def strategies(cfg: common.StudyConfig, model: NumpyFNN) -> dict[str, Strategy]:
 
     return {
         "classical": ClassicalStrategy(cfg.classical_m),
-        "anticipation": AnticipationStrategy(
-            common.FNNRelease(model), cfg.switch_k, start_on=cfg.L
-        ),
+        "anticipation": AnticipationStrategy(FNNRelease(model), cfg.switch_k, start_on=cfg.L),
         "oracle": OraclePredictor(),
     }
 
@@ -362,7 +369,7 @@ def plot_path(log: Catch6Log, title: str, path: Path) -> Path:
     ax.view_init(elev=18, azim=-60)
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title(title, fontsize=9)
-    return common.save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_joints(log: Catch6Log, title: str, path: Path) -> Path:
@@ -379,7 +386,7 @@ def plot_joints(log: Catch6Log, title: str, path: Path) -> Path:
     ax.title.set_fontsize(9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    return common.save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_goals(log: Catch6Log, title: str, path: Path) -> Path:
@@ -397,7 +404,7 @@ def plot_goals(log: Catch6Log, title: str, path: Path) -> Path:
         if math.isfinite(log.release_time):
             ax.axvline(log.release_time, color="gray", ls=":", lw=0.8)
     fig.suptitle(title, fontsize=9)
-    return common.save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_success(table: list[dict[str, Any]], path: Path) -> Path:
@@ -418,7 +425,7 @@ def plot_success(table: list[dict[str, Any]], path: Path) -> Path:
     ax.set(ylabel="catch success", ylim=(0, 1.02))
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
-    return common.save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -435,7 +442,7 @@ def run(args: argparse.Namespace) -> int:
     unknown = sorted(set(chosen) - set(METHODS))
     if unknown or not chosen:
         raise SystemExit(f"--methods: unknown {unknown or 'empty list'}; choose from {METHODS}")
-    common.write_config(cfg, scene.throws, f"scenes/{SCENE}.yaml", out)
+    write_config(cfg, scene.throws, f"scenes/{SCENE}.yaml", out)
     model, errors = train_model(cfg, cache, scene.throws)
     methods = {k: v for k, v in strategies(cfg, model).items() if k in chosen}
     seeds = trial_seeds(cfg.seed, n)
@@ -469,10 +476,10 @@ def run(args: argparse.Namespace) -> int:
     write_trials(rows, out / "trials.csv")
     table = success_rows(rows)
     title = f"6-DOF catching over the server, {n} throws per method, seeds {seeds[0]}.."
-    success_md = common.write_table(table, out, "success", title)
+    success_md = write_table(table, out, "success", title)
     timing = timing_rows(runs)
     cpu = f"{cpu_name()}, {os.cpu_count()} logical cores"
-    timing_md = common.write_table(timing, out, "timing", f"Per control step ({cpu})")
+    timing_md = write_table(timing, out, "timing", f"Per control step ({cpu})")
     perception, name, i, log = _example(runs)
     label = f"{name}, {perception}, throw {i} (seed {log.seed}): {log.outcome}"
     plot_path(log, label, out / "example_path.png")

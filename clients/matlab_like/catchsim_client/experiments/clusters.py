@@ -21,7 +21,17 @@ import numpy as np
 
 from catchsim_client.control.strategies import AnticipationStrategy
 from catchsim_client.dataset import ThrowDataset
-from catchsim_client.experiments import common
+from catchsim_client.experiments.cache import cached_training
+from catchsim_client.experiments.figures import legend_outside, rate_errorbars, save_figure
+from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.study import (
+    begin,
+    finish,
+    run_methods,
+    standard_strategies,
+    subset,
+)
+from catchsim_client.experiments.study_config import add_common_arguments
 
 CLUSTERS = 3
 FEATURES = {
@@ -33,7 +43,7 @@ FEATURES = {
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment clusters``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
 
 
 def _labels(feature: str, cv: ThrowDataset, others: list[ThrowDataset], seed: int) -> list:
@@ -60,7 +70,7 @@ def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
                 [r["cluster"] + j * width for r in sub],
                 [r["success"] for r in sub],
                 width,
-                yerr=common.rate_errorbars(sub),
+                yerr=rate_errorbars(sub),
                 capsize=2,
                 label=method,
             )
@@ -71,27 +81,27 @@ def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
         ax.set_xticklabels([f"{c}\nn = {counts[c]}" for c in range(CLUSTERS)])
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("success rate (95 % Wilson CI)")
-    common.legend_outside(axes[-1])
-    return common.save_figure(fig, path)
+    legend_outside(axes[-1])
+    return save_figure(fig, path)
 
 
 def run(args: argparse.Namespace) -> int:
     """Cluster, train per cluster, and compare success per cluster."""
-    study = common.begin(args)
+    study = begin(args)
     out, cache, cfg, data = study.out, study.cache, study.cfg, study.data
     full = study.training()
     # The full-data layouts: a whole sweep per cluster would cost six full sweeps.
     sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(full.best_layout.values())))}
-    base = common.standard_strategies(cfg, full.model)
+    base = standard_strategies(cfg, full.model)
     rows = []
     log: list[dict[str, Any]] = []
     for feature in FEATURES:
         cv_l, test_l, trial_l = _labels(feature, data.cv, [data.test, data.trials_ds], cfg.seed)
         for c in range(CLUSTERS):
-            training = common.cached_training(
+            training = cached_training(
                 cache,
-                common.subset(data.cv, np.flatnonzero(cv_l == c)),
-                common.subset(data.test, np.flatnonzero(test_l == c)),
+                subset(data.cv, np.flatnonzero(cv_l == c)),
+                subset(data.test, np.flatnonzero(test_l == c)),
                 "two",
                 cfg.L,
                 sweep,
@@ -101,15 +111,15 @@ def run(args: argparse.Namespace) -> int:
                 "classical": base["classical"],
                 "anticipation (all data)": base["anticipation"],
                 "anticipation (cluster)": AnticipationStrategy(
-                    common.FNNRelease(training.model), cfg.switch_k, cfg.L
+                    FNNRelease(training.model), cfg.switch_k, cfg.L
                 ),
                 "oracle": base["oracle"],
             }
             trials = [data.trials[i] for i in np.flatnonzero(trial_l == c)]
-            for row in common.run_methods(trials, cfg, strategies, log, feature=feature, cluster=c):
+            for row in run_methods(trials, cfg, strategies, log, feature=feature, cluster=c):
                 row["cv_throws"] = int(np.sum(cv_l == c))
                 row["cluster_position_error_m"] = training.test_errors["position_error"]
                 row["cluster_velocity_error_mps"] = training.test_errors["velocity_error"]
                 rows.append(row)
     plot_clusters(rows, out / "clusters.png")
-    return common.finish(out, "clusters", "Success per cluster", rows, study.start, log)
+    return finish(out, "clusters", "Success per cluster", rows, study.start, log)

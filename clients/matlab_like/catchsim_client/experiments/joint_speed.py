@@ -12,7 +12,9 @@ import argparse
 from dataclasses import replace
 from typing import Any
 
-from catchsim_client.experiments import common
+from catchsim_client.experiments.figures import plot_lines
+from catchsim_client.experiments.study import begin, finish, run_methods, standard_strategies
+from catchsim_client.experiments.study_config import add_common_arguments
 
 SPEEDS = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
 QUICK_SPEEDS = (1.0, 3.0)
@@ -20,22 +22,18 @@ QUICK_SPEEDS = (1.0, 3.0)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment joint_speed``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Success of the three methods at each joint speed limit."""
-    study = common.begin(args)
+    study = begin(args)
     out, cfg, data = study.out, study.cfg, study.data
     model = study.training().model
     rows: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     for qdot in QUICK_SPEEDS if cfg.quick else SPEEDS:
         c = replace(cfg, qdot_max=qdot)
-        rows += common.run_methods(
-            data.trials, c, common.standard_strategies(c, model), log, qdot_max=qdot
-        )
-    common.plot_lines(rows, "qdot_max", out / "joint_speed.png", "joint speed limit (rad/s)")
-    return common.finish(
-        out, "joint_speed", "Success against joint speed limit", rows, study.start, log
-    )
+        rows += run_methods(data.trials, c, standard_strategies(c, model), log, qdot_max=qdot)
+    plot_lines(rows, "qdot_max", out / "joint_speed.png", "joint speed limit (rad/s)")
+    return finish(out, "joint_speed", "Success against joint speed limit", rows, study.start, log)

@@ -13,7 +13,10 @@ import argparse
 
 import numpy as np
 
-from catchsim_client.experiments import common
+from catchsim_client.experiments.cache import cached_training
+from catchsim_client.experiments.figures import new_figure, save_figure
+from catchsim_client.experiments.study import begin, finish, subset
+from catchsim_client.experiments.study_config import add_common_arguments
 
 WINDOWS = (5, 10, 15, 20, 25, 30, 35, 40)
 QUICK_WINDOWS = (10, 20)
@@ -23,17 +26,17 @@ SPLIT = (0.70, 0.15, 0.15)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment lcurve``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Errors against L, table and figure."""
-    study = common.begin(args)
+    study = begin(args)
     out, cache, cfg, data = study.out, study.cache, study.cfg, study.data
     order = np.random.default_rng(cfg.seeds["mccv"]).permutation(len(data.cv))
     n_test = int(round(SPLIT[2] * len(order)))
-    cv = common.subset(data.cv, np.sort(order[n_test:]))
-    test = common.subset(data.cv, np.sort(order[:n_test]))
+    cv = subset(data.cv, np.sort(order[n_test:]))
+    test = subset(data.cv, np.sort(order[:n_test]))
     sweep = {
         **cfg.sweep(),
         "neurons": (NEURONS,),
@@ -42,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     }
     rows = []
     for L in QUICK_WINDOWS if cfg.quick else WINDOWS:
-        training = common.cached_training(cache, cv, test, "one", L, sweep, cfg.train_workers)
+        training = cached_training(cache, cv, test, "one", L, sweep, cfg.train_workers)
         (row,) = training.rows
         rows.append(
             {
@@ -55,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
                 "velocity_error_mps": training.test_errors["velocity_error"],
             }
         )
-    fig, ax = common.new_figure()
+    fig, ax = new_figure()
     ax.plot(
         [r["L"] for r in rows],
         [r["val_mse_median"] for r in rows],
@@ -71,5 +74,5 @@ def run(args: argparse.Namespace) -> int:
     ax.set(xlabel="L (phase-A samples)", ylabel="MSE (scaled outputs)", yscale="log")
     ax.grid(alpha=0.3)
     ax.legend()
-    common.save_figure(fig, out / "lcurve.png")
-    return common.finish(out, "lcurve", "Error against L (figure 3.6)", rows, study.start)
+    save_figure(fig, out / "lcurve.png")
+    return finish(out, "lcurve", "Error against L (figure 3.6)", rows, study.start)

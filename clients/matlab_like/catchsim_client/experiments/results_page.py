@@ -15,7 +15,8 @@ import json
 import shutil
 from pathlib import Path
 
-from catchsim_client.experiments import common, stats
+from catchsim_client.experiments import stats
+from catchsim_client.experiments.tables import markdown_table
 
 STUDIES = (
     ("anticipation", "Chapter 3: networks and catching success"),
@@ -271,7 +272,7 @@ def study_section(name: str, title: str, folder: Path, figures: Path) -> list[st
             "first - second in points; b = throws only the first caught, c = only the "
             "second; exact McNemar p (binomial test of b out of b + c at 0.5).",
             "",
-            common.markdown_table(pairs, list(pairs[0])),
+            markdown_table(pairs, list(pairs[0])),
             "",
         ]
     for png in sorted(folder.glob("*.png")):

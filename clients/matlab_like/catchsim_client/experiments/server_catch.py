@@ -32,9 +32,21 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from catchsim_client.experiments import common
+from catchsim_client.experiments.cache import cached_dataset, cached_training
+from catchsim_client.experiments.figures import save_figure
+from catchsim_client.experiments.kinematic_trials import FNNRelease, simulate
 from catchsim_client.experiments.server_trial import TrialLog
 from catchsim_client.experiments.stats import wilson_interval
+from catchsim_client.experiments.study import standard_strategies
+from catchsim_client.experiments.study_config import (
+    SCENE,
+    StudyConfig,
+    add_common_arguments,
+    config_from_args,
+    throw_distribution,
+    write_config,
+)
+from catchsim_client.experiments.tables import write_table
 
 if TYPE_CHECKING:
     from catchsim_client.control.strategies import Strategy
@@ -58,7 +70,7 @@ METHODS = ("classical", "anticipation", "anticipation_fit", "oracle")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment server_catch``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
     parser.add_argument(
         "--connect",
         metavar="ENDPOINT",
@@ -82,7 +94,7 @@ def write_scene(out: Path) -> Path:
     """``catch_3r`` with SNR noise at 40 dB and the camera moved back, as a file in ``out``."""
     from catchsim_server.scene import scene_path, scenes_dir
 
-    data = yaml.safe_load(scene_path(common.SCENE).read_text())
+    data = yaml.safe_load(scene_path(SCENE).read_text())
     data["robot"]["urdf"] = str((scenes_dir() / data["robot"]["urdf"]).resolve())
     data["camera"]["noise"] = {"model": "snr", "snr_db": 40.0}
     data["camera"]["position"] = CAMERA_POSITION
@@ -93,14 +105,14 @@ def write_scene(out: Path) -> Path:
 
 
 def train_models(
-    cfg: common.StudyConfig, cache: Path, dist: ThrowDistribution
+    cfg: StudyConfig, cache: Path, dist: ThrowDistribution
 ) -> tuple[dict[str, NumpyFNN], dict[str, Any]]:
     """The two-network FNNs on noisy-truth and on line-fit velocities (cached), and errors."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
-    cv = common.cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
-    test = common.cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
+    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
+    test = cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
     data = {
         "anticipation": (cv, test),
         "anticipation_fit": tuple(map(with_fit_velocities, (cv, test))),
@@ -108,22 +120,18 @@ def train_models(
     models, errors = {}, {}
     for name, (train, held_out) in data.items():
         print(f"two-network FNN for {name} (cached under {cache})")
-        t = common.cached_training(
-            cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers
-        )
+        t = cached_training(cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers)
         models[name] = t.model
         errors[name] = {"best_layout": t.best_layout, **t.test_errors}
     return models, errors
 
 
-def strategies(cfg: common.StudyConfig, models: dict[str, NumpyFNN]) -> dict[str, Strategy]:
+def strategies(cfg: StudyConfig, models: dict[str, NumpyFNN]) -> dict[str, Strategy]:
     """The four methods, built once (they are stateless)."""
     from catchsim_client.control.strategies import AnticipationStrategy
 
-    base = common.standard_strategies(cfg, models["anticipation"])
-    fit = AnticipationStrategy(
-        common.FNNRelease(models["anticipation_fit"]), cfg.switch_k, start_on=cfg.L
-    )
+    base = standard_strategies(cfg, models["anticipation"])
+    fit = AnticipationStrategy(FNNRelease(models["anticipation_fit"]), cfg.switch_k, start_on=cfg.L)
     return {
         "classical": base["classical"],
         "anticipation": base["anticipation"],
@@ -135,7 +143,7 @@ def strategies(cfg: common.StudyConfig, models: dict[str, NumpyFNN]) -> dict[str
 def kinematic_success(
     seeds: list[int],
     dist: ThrowDistribution,
-    cfg: common.StudyConfig,
+    cfg: StudyConfig,
     methods: dict[str, Strategy],
 ) -> dict[str, list[bool]]:
     """The kinematic simulation of the server's throws (dataset noise at 40 dB)."""
@@ -149,7 +157,7 @@ def kinematic_success(
     out = {}
     for name, strategy in methods.items():
         chosen = fit_trials if name == "anticipation_fit" else trials
-        results = common.simulate(chosen, strategy, cfg, f"kinematic {name}")
+        results = simulate(chosen, strategy, cfg, f"kinematic {name}")
         out[name] = [bool(r.success) for r in results]
     return out
 
@@ -158,7 +166,7 @@ def run_server(
     endpoint: str,
     methods: dict[str, Strategy],
     seeds: list[int],
-    cfg: common.StudyConfig,
+    cfg: StudyConfig,
     command: str,
 ) -> dict[str, list[TrialLog]]:
     """Every method on every seed, over zenoh, in synchronous mode."""
@@ -290,7 +298,7 @@ def plot_trial(log: TrialLog, title: str, path: Path) -> Path:
     axes[0].set_aspect("equal", adjustable="datalim")
     axes[0].legend(fontsize=7)
     fig.suptitle(title, fontsize=9)
-    return common.save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 def timing(logs: dict[str, list[TrialLog]]) -> dict[str, float]:
@@ -314,12 +322,12 @@ def run(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     out, cache = Path(args.out), Path(args.cache)
-    cfg = common.config_from_args(args)
+    cfg = config_from_args(args)
     n = args.trials if args.trials is not None else QUICK_TRIALS if args.quick else DEFAULT_TRIALS
     scene = write_scene(out)
     dist = load_scene(scene).throws
-    train_dist, source = common.throw_distribution()
-    common.write_config(cfg, dist, str(scene), out)
+    train_dist, source = throw_distribution()
+    write_config(cfg, dist, str(scene), out)
     models, errors = train_models(cfg, cache, train_dist)
     methods = strategies(cfg, models)
     seeds = trial_seeds(cfg.seed, n)
@@ -342,7 +350,7 @@ def run(args: argparse.Namespace) -> int:
     write_trials(rows, out / "trials.csv")
     table = success_rows(rows)
     title = f"Catching success over the server, {n} throws per method, seeds {seeds[0]}.."
-    success_md = common.write_table(table, out, "success", title)
+    success_md = write_table(table, out, "success", title)
     caught = [i for i, log in enumerate(logs["anticipation_fit"]) if log.success]
     shown = caught[0] if caught else 0
     plot_trial(

@@ -12,7 +12,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from catchsim_client.experiments import common
+from catchsim_client.experiments.figures import plot_lines
+from catchsim_client.experiments.study import (
+    begin,
+    finish,
+    load_study,
+    run_methods,
+    standard_strategies,
+)
+from catchsim_client.experiments.study_config import add_common_arguments
 
 LEVELS_DB = (20.0, 30.0, 40.0, 50.0, 60.0)
 QUICK_LEVELS_DB = (20.0, 40.0, 60.0)
@@ -20,23 +28,21 @@ QUICK_LEVELS_DB = (20.0, 40.0, 60.0)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment snr``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Success of classical and anticipation at each SNR, the oracle once."""
-    study = common.begin(args)
+    study = begin(args)
     out, cache, cfg, base = study.out, study.cache, study.cfg, study.data
     model = study.training().model
-    strategies = common.standard_strategies(cfg, model)
+    strategies = standard_strategies(cfg, model)
     rows: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     for snr in QUICK_LEVELS_DB if cfg.quick else LEVELS_DB:
-        data = common.load_study(cfg, cache, base.dist, base.source, catch_snr_db=snr)
+        data = load_study(cfg, cache, base.dist, base.source, catch_snr_db=snr)
         methods = {k: v for k, v in strategies.items() if k != "oracle"}
-        rows += common.run_methods(data.trials, cfg, methods, log, snr_db=snr)
-    oracle = common.run_methods(
-        base.trials, cfg, {"oracle": strategies["oracle"]}, log, snr_db="any"
-    )
-    common.plot_lines(rows, "snr_db", out / "snr.png", "trial SNR (dB)")
-    return common.finish(out, "snr", "Success against sensor SNR", rows + oracle, study.start, log)
+        rows += run_methods(data.trials, cfg, methods, log, snr_db=snr)
+    oracle = run_methods(base.trials, cfg, {"oracle": strategies["oracle"]}, log, snr_db="any")
+    plot_lines(rows, "snr_db", out / "snr.png", "trial SNR (dB)")
+    return finish(out, "snr", "Success against sensor SNR", rows + oracle, study.start, log)

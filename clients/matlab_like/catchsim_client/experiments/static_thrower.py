@@ -18,7 +18,16 @@ from typing import Any
 
 from catchsim_client.control.strategies import AnticipationStrategy
 from catchsim_client.dataset import anticipation_arrays
-from catchsim_client.experiments import common
+from catchsim_client.experiments.cache import cached_training
+from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.study import (
+    begin,
+    finish,
+    load_study,
+    run_methods,
+    standard_strategies,
+)
+from catchsim_client.experiments.study_config import add_common_arguments
 from catchsim_client.predictors.mccv import release_errors
 
 STATIC = {"distance": (3.5, 3.5), "lateral": (0.0, 0.0)}
@@ -29,27 +38,27 @@ SEED_OFFSET = 100
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment static_thrower``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Train on each thrower, test on both, catch on both."""
-    study = common.begin(args)
+    study = begin(args)
     out, cache, cfg, varied = study.out, study.cache, study.cfg, study.data
     static_cfg = replace(cfg, seed=cfg.seed + SEED_OFFSET)
     static_dist = varied.dist.model_copy(update=STATIC)
-    static = common.load_study(static_cfg, cache, static_dist, f"{varied.source} + {STATIC}")
+    static = load_study(static_cfg, cache, static_dist, f"{varied.source} + {STATIC}")
     models = {"varied": study.training()}
     sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(models["varied"].best_layout.values())))}
-    models["static"] = common.cached_training(
+    models["static"] = cached_training(
         cache, static.cv, static.test, "two", cfg.L, sweep, cfg.train_workers
     )
-    base = common.standard_strategies(cfg, models["varied"].model)
+    base = standard_strategies(cfg, models["varied"].model)
     strategies = {
         "classical": base["classical"],
         **{
             f"anticipation ({name} net)": AnticipationStrategy(
-                common.FNNRelease(training.model), cfg.switch_k, cfg.L
+                FNNRelease(training.model), cfg.switch_k, cfg.L
             )
             for name, training in models.items()
         },
@@ -59,13 +68,11 @@ def run(args: argparse.Namespace) -> int:
     log: list[dict[str, Any]] = []
     for thrower, data in (("static", static), ("varied", varied)):
         X, Y = anticipation_arrays(data.test, cfg.L)
-        for row in common.run_methods(data.trials, cfg, strategies, log, thrower=thrower):
+        for row in run_methods(data.trials, cfg, strategies, log, thrower=thrower):
             trained = row["method"].partition("(")[2].partition(" net")[0]
             if trained:
                 errors = release_errors(models[trained].model.predict(X), Y)
                 row["position_error_m"] = errors["position_error"]
                 row["velocity_error_mps"] = errors["velocity_error"]
             rows.append(row)
-    return common.finish(
-        out, "static_thrower", "Static against varied thrower", rows, study.start, log
-    )
+    return finish(out, "static_thrower", "Static against varied thrower", rows, study.start, log)

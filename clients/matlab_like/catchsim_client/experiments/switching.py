@@ -13,7 +13,10 @@ import argparse
 from typing import Any
 
 from catchsim_client.control.strategies import AnticipationStrategy, ClassicalStrategy
-from catchsim_client.experiments import common
+from catchsim_client.experiments.figures import plot_lines
+from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.study import begin, finish, run_methods
+from catchsim_client.experiments.study_config import add_common_arguments
 
 SAMPLES = (3, 5, 10, 15, 20, 30)
 QUICK_SAMPLES = (3, 10, 30)
@@ -21,12 +24,12 @@ QUICK_SAMPLES = (3, 10, 30)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment switching``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Success of classical against m and of anticipation against k."""
-    study = common.begin(args)
+    study = begin(args)
     out, cfg, data = study.out, study.cfg, study.data
     model = study.training().model
     rows: list[dict[str, Any]] = []
@@ -34,12 +37,10 @@ def run(args: argparse.Namespace) -> int:
     for n in QUICK_SAMPLES if cfg.quick else SAMPLES:
         strategies = {
             "classical (start m)": ClassicalStrategy(n),
-            "anticipation (switch k)": AnticipationStrategy(
-                common.FNNRelease(model), n, start_on=cfg.L
-            ),
+            "anticipation (switch k)": AnticipationStrategy(FNNRelease(model), n, start_on=cfg.L),
         }
-        rows += common.run_methods(data.trials, cfg, strategies, log, samples=n)
-    common.plot_lines(rows, "samples", out / "switching.png", "flight samples (m or k)")
-    return common.finish(
+        rows += run_methods(data.trials, cfg, strategies, log, samples=n)
+    plot_lines(rows, "samples", out / "switching.png", "flight samples (m or k)")
+    return finish(
         out, "switching", "Success against start sample m / switch k", rows, study.start, log
     )

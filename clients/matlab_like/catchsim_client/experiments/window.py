@@ -12,26 +12,28 @@ import argparse
 from typing import Any
 
 from catchsim_client.control.strategies import AnticipationStrategy
-from catchsim_client.experiments import common
+from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.study import begin, finish, run_methods
+from catchsim_client.experiments.study_config import add_common_arguments
 
 WINDOWS = (20, 30)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment window``."""
-    common.add_common_arguments(parser)
+    add_common_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Release errors and anticipation success for each L."""
-    study = common.begin(args)
+    study = begin(args)
     out, cfg, data = study.out, study.cfg, study.data
     rows = []
     log: list[dict[str, Any]] = []
     for L in WINDOWS:
         training = study.training(L)
-        strategy = AnticipationStrategy(common.FNNRelease(training.model), cfg.switch_k, L)
-        row = common.run_methods(data.trials, cfg, {"anticipation": strategy}, log, L=L)[0]
+        strategy = AnticipationStrategy(FNNRelease(training.model), cfg.switch_k, L)
+        row = run_methods(data.trials, cfg, {"anticipation": strategy}, log, L=L)[0]
         rows.append(
             {
                 **row,
@@ -40,6 +42,4 @@ def run(args: argparse.Namespace) -> int:
                 "velocity_error_mps": training.test_errors["velocity_error"],
             }
         )
-    return common.finish(
-        out, "window", "L = 20 against L = 30 hand samples", rows, study.start, log
-    )
+    return finish(out, "window", "L = 20 against L = 30 hand samples", rows, study.start, log)
