@@ -13,9 +13,14 @@ take control at once instead of waiting out ``--lease-timeout``.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from catchsim_client.wire import HttpWire, RemoteError, StateCallback, Wire, ZenohWire
+
+if TYPE_CHECKING:
+    # Annotations only: the client itself does not need numpy at import.
+    import numpy as np
+    from numpy.typing import NDArray
 
 __all__ = ["Client", "RemoteError"]
 
@@ -162,8 +167,8 @@ class Client:
     def step(
         self,
         n: int = 1,
-        positions: Sequence[float] | None = None,
-        velocities: Sequence[float] | None = None,
+        positions: Sequence[float] | NDArray[np.float64] | None = None,
+        velocities: Sequence[float] | NDArray[np.float64] | None = None,
         handles: Sequence[int] | None = None,
         ee_position: Sequence[float] | None = None,
         approach: Sequence[float] | None = None,
@@ -176,7 +181,7 @@ class Client:
         velocities rad/s), ``tracker`` samples, ``events``, ``ee_position`` (catch-zone
         centre, m) and ``ik`` (the solved end-effector target, or None).
         """
-        targets = None
+        targets: dict[str, list[int] | list[float]] | None = None
         if positions is not None or velocities is not None:
             targets = {"handles": list(handles or self.joint_handles)}
             if positions is not None:

@@ -94,7 +94,9 @@ class ThrowDataset:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         npz = folder / NPZ_NAME
-        np.savez(npz, **self.arrays())
+        # mypy matches the unpacked arrays against numpy 2's allow_pickle: bool keyword; naming
+        # allow_pickle here instead would store it as an array under numpy 1.26, which we support.
+        np.savez(npz, **self.arrays())  # type: ignore[arg-type]
         manifest = {
             "version": FORMAT_VERSION,
             "seed": self.seed,
@@ -145,6 +147,18 @@ def _padded(rows: list[np.ndarray], width: int) -> np.ndarray:
     return out
 
 
+def _snr_bounds(snr_db: float | tuple[float, float]) -> tuple[float, float]:
+    """``(low, high)`` in dB from one SNR or a range."""
+    bounds = np.asarray(snr_db, dtype=np.float64)
+    if bounds.shape == ():
+        return float(bounds), float(bounds)
+    if bounds.shape != (2,):
+        raise ValueError(
+            f"snr_db must be one SNR or a (low, high) pair in dB, got shape {bounds.shape}"
+        )
+    return float(bounds[0]), float(bounds[1])
+
+
 def generate(
     n_throws: int,
     seed: int,
@@ -169,7 +183,7 @@ def generate(
         Show a tqdm bar on stderr.
     """
     dist = dist or ThrowDistribution()
-    low, high = (snr_db, snr_db) if np.isscalar(snr_db) else snr_db
+    low, high = _snr_bounds(snr_db)
     phase_a, phase_a_truth, phase_a_t, flight, flight_v, flight_truth, flight_t = (
         [] for _ in range(7)
     )

@@ -56,9 +56,12 @@ def plot_landings(ds: ThrowDataset, folder: str | Path) -> Path:
     cx, cy, _ = dist.aim_center
     fig, ax = plt.subplots(figsize=(6, 5))
     inside = ds.inside_aim
-    ax.scatter(*ds.landing[inside, :2].T, s=6, label="landing, aimed inside", color="tab:blue")
-    ax.scatter(*ds.landing[~inside, :2].T, s=6, label="landing, aimed outside", color="tab:red")
-    ax.scatter(*ds.aim[:, :2].T, s=2, color="0.6", label="aim points")
+    inside_x, inside_y = ds.landing[inside, :2].T
+    outside_x, outside_y = ds.landing[~inside, :2].T
+    aim_x, aim_y = ds.aim[:, :2].T
+    ax.scatter(inside_x, inside_y, s=6, label="landing, aimed inside", color="tab:blue")
+    ax.scatter(outside_x, outside_y, s=6, label="landing, aimed outside", color="tab:red")
+    ax.scatter(aim_x, aim_y, s=2, color="0.6", label="aim points")
     for radius, style in ((dist.aim_radius, "-"), (dist.outside_radius, "--")):
         ax.add_patch(plt.Circle((cx, cy), radius, fill=False, ls=style, color="k"))
     ax.plot(0, 0, "k^", ms=9, label="robot base")

@@ -16,6 +16,7 @@ import csv
 import math
 import os
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -42,6 +43,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.15,
         help="lateral miss of the throw the arm must make up, m (default 0.15)",
     )
+
+
+T = TypeVar("T")
+
+
+def _value(result: tuple[int, T | None], what: str) -> T:
+    """The value of a remote-API read, or a RuntimeError naming the read and its code."""
+    rc, value = result
+    if value is None:
+        raise RuntimeError(f"reading {what} failed (remote API return code {rc})")
+    return value
 
 
 def _launch_velocity(start: np.ndarray, target: np.ndarray, t: float, g: float) -> np.ndarray:
@@ -75,9 +87,10 @@ def _demo(endpoint: str, args: argparse.Namespace) -> int:
         _, joint1 = vrep.simxGetObjectHandle(cid, "joint1", blocking)
         vrep.simxSynchronous(cid, True)
         vrep.simxStartSimulation(cid, blocking)
-        _, ee_pos = vrep.simxGetObjectPosition(cid, ee, -1, blocking)
-        _, q1 = vrep.simxGetJointPosition(cid, joint1, blocking)
-        ee_pos = np.array(ee_pos)
+        ee_pos = np.array(
+            _value(vrep.simxGetObjectPosition(cid, ee, -1, blocking), "the end effector")
+        )
+        q1 = _value(vrep.simxGetJointPosition(cid, joint1, blocking), "joint1")
         g = 9.810665
         # aim the ball beside the flange; the arm has to swing joint1 to meet it
         target = ee_pos + np.array([0.05, args.offset, 0.0])
@@ -100,8 +113,12 @@ def _demo(endpoint: str, args: argparse.Namespace) -> int:
             vrep.simxSetJointTargetPosition(cid, joint1, q1 + heading, vrep.simx_opmode_oneshot)
             vrep.simxSynchronousTrigger(cid)
             obs = vrep.simxGetLastObservation(cid)
-            _, p = vrep.simxGetObjectPosition(cid, ball, -1, vrep.simx_opmode_buffer)
-            _, q = vrep.simxGetJointPosition(cid, joint1, blocking)
+            if obs is None:
+                raise RuntimeError("the synchronous trigger left no step observation")
+            p = _value(
+                vrep.simxGetObjectPosition(cid, ball, -1, vrep.simx_opmode_buffer), "the ball"
+            )
+            q = _value(vrep.simxGetJointPosition(cid, joint1, blocking), "joint1")
             events = ", ".join(
                 f"{e['type']} at {e['distance'] * 100:.1f} cm" for e in obs["events"]
             )

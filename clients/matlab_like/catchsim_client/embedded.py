@@ -90,10 +90,12 @@ class EmbeddedServer:
             text=True,
             env=env,
         )
+        stdout = self.process.stdout
+        assert stdout is not None, "stdout=PIPE gives the process a readable stdout"
         ready = threading.Event()
 
         def read() -> None:
-            for line in self.process.stdout:
+            for line in stdout:
                 self.output.append(line.rstrip())
                 if line.startswith(READY):
                     ready.set()

@@ -493,6 +493,12 @@ def simxGetVisionSensorImage2(
         return rc, None, None
     png = np.frombuffer(base64.b64decode(reply["rgb"]), dtype=np.uint8)
     bgr = cv2.imdecode(png, cv2.IMREAD_COLOR)
+    if bgr is None:
+        # cv2 signals bytes it cannot decode with None, not an exception.
+        conn = _conn(clientID)
+        if conn is not None:
+            conn.errors.append("get_camera_image: the reply's rgb field is not a PNG image")
+        return simx_return_local_error_flag, None, None
     image = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY if options & 1 else cv2.COLOR_BGR2RGB)
     return rc, [reply["width"], reply["height"]], image
 

@@ -13,7 +13,11 @@ import logging
 import threading
 import uuid
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    # Annotations only: ZenohWire imports zenoh when it is opened, not at module import.
+    import zenoh
 
 StateCallback = Callable[[dict[str, Any]], None]
 
@@ -55,6 +59,13 @@ _log = logging.getLogger(__name__)
 
 def _dumps(obj: dict[str, Any]) -> bytes:
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _error_payload(reply: zenoh.Reply) -> bytes:
+    """The body of a reply that has no ``ok`` sample."""
+    err = reply.err
+    assert err is not None, "zenoh gives every reply either an ok sample or an error"
+    return err.payload.to_bytes()
 
 
 def _deliver(callback: StateCallback, payload: bytes | str) -> None:
@@ -117,7 +128,7 @@ class ZenohWire:
             ):
                 if reply.ok is not None:
                     return json.loads(reply.ok.payload.to_bytes())["scene"]
-                raise RemoteError.from_body(reply.err.payload.to_bytes())
+                raise RemoteError.from_body(_error_payload(reply))
             threading.Event().wait(0.25)
         raise RemoteError("unavailable", "no catchsim server answered on zenoh")
 
@@ -142,7 +153,7 @@ class ZenohWire:
             for reply in replies:
                 if reply.ok is not None:
                     return json.loads(reply.ok.payload.to_bytes())
-                raise RemoteError.from_body(reply.err.payload.to_bytes())
+                raise RemoteError.from_body(_error_payload(reply))
         except self._zenoh.ZError as exc:
             raise RemoteError("unavailable", f"zenoh: {exc}") from exc
         wait = self.timeout if timeout is None else timeout
@@ -227,9 +238,9 @@ class HttpWire:
         """One POST; ``timeout`` (s) overrides the wire's for this call."""
         if self.http.is_closed:
             raise RemoteError("unavailable", "the HTTP wire is closed")
-        kwargs = {} if timeout is None else {"timeout": timeout}
+        wait = self._httpx.USE_CLIENT_DEFAULT if timeout is None else timeout
         try:
-            r = self.http.post(f"/v1/{command}", content=_dumps(request), **kwargs)
+            r = self.http.post(f"/v1/{command}", content=_dumps(request), timeout=wait)
         except self._httpx.TransportError as exc:
             raise RemoteError("unavailable", f"{self.url}: {exc}") from exc
         if r.status_code != 200:

@@ -51,6 +51,7 @@ needs as the catch-point estimate improves.
 from __future__ import annotations
 
 import math
+from typing import Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -111,7 +112,7 @@ def _step_gains(stiffness: float, damping: float, dt: float, n: int) -> tuple[Ar
         Column ``j`` multiplies the input at node ``j`` (time ``j dt / n``).
     """
     h = dt / n
-    phi = _transition(stiffness, damping, h * np.arange(n + 1))
+    phi = _transition(stiffness, damping, np.asarray(h * np.arange(n + 1), dtype=np.float64))
     # One substep: s(h) = Phi s(0) + (ga - gb) u(0) + gb u(h), with
     # ga = A^-1 (Phi - I) B and gb = A^-1 (ga / h - B) for B = (0, 1), det A = stiffness.
     p01, p11 = phi[1, 0, 1], phi[1, 1, 1]
@@ -294,7 +295,7 @@ class DMP:
         y: ArrayLike,
         yd: ArrayLike | None = None,
         ydd: ArrayLike | None = None,
-    ) -> DMP:
+    ) -> Self:
         """Learn the weights from one demonstration that starts at rest.
 
         Parameters
@@ -513,7 +514,7 @@ class DMPStepper:
         n = max(1, math.ceil(dt / dmp.max_substep - 1e-9))
         self._map, self._gains = _step_gains(self._ab / self.tau**2, dmp.alpha_z / self.tau, dt, n)
         self._gain_sum = self._gains.sum(axis=1)
-        self._offsets = (dt / n) * np.arange(n + 1)
+        self._offsets: Array = np.asarray((dt / n) * np.arange(n + 1), dtype=np.float64)
         self._decay = np.exp(-dmp.alpha_x * self._offsets / self.tau)
         self._map_key = (dt, self.tau)
         self._drive = None
@@ -689,7 +690,7 @@ class _FinalVelocityStepper(DMPStepper):
 
     def _local_powers(self) -> tuple[Array, int]:
         local = self.t - self._plan_t
-        return local**_POWERS, 0 if local <= self._span else 1
+        return np.asarray(local**_POWERS, dtype=np.float64), 0 if local <= self._span else 1
 
     def _goal_state(self) -> tuple[Array, Array, Array]:
         powers, piece = self._local_powers()

@@ -83,6 +83,8 @@ def nearest_reachable(
         res = minimize(cost, x0, method="L-BFGS-B", bounds=bounds)
         if res.fun < best_cost:
             best_x, best_cost = res.x, float(res.fun)
+    if best_x is None:
+        raise ValueError("no start of the search reached a finite distance (is the flight finite?)")
     return arm.forward(best_x[:3]), float(np.sqrt(best_cost))
 
 

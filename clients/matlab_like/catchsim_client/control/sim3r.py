@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TypedDict, Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -172,7 +173,7 @@ def simulate_trial(
             hand = arm.forward(q + f[:, None] * (q_next - q))
             i, outcome, distances = rule.first_outcome(trial.truth.position(ts[first:]), hand)
             min_distance = min(min_distance, float(distances.min()))
-            if outcome is not None:
+            if i is not None:
                 end_time = float(ts[first + 1 + i])
                 if outcome == "catch":
                     catch_time = end_time
@@ -198,12 +199,25 @@ def simulate_trial(
     )
 
 
+class TrialOptions(TypedDict, total=False):
+    """The keyword arguments of :func:`simulate_trial` that :func:`run_trials` passes on."""
+
+    q0: ArrayLike | None
+    dt: float
+    catch_radius: float
+    ball_radius: float
+    qdot_max: ArrayLike | None
+    tol: float
+    sample_dt: float
+    substeps: int
+
+
 def run_trials(
     trials: Iterable[Trial],
     strategy: Strategy,
     arm: Arm3R | None = None,
     progress: bool = True,
-    **options: float | ArrayLike | None,
+    **options: Unpack[TrialOptions],
 ) -> list[TrialResult]:
     """Run :func:`simulate_trial` on every trial, in order, with one strategy.
 

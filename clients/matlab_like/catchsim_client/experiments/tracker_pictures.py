@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     server = None if args.connect else EmbeddedServer(SCENE, seed=args.seed).start()
-    endpoint = args.connect or server.zenoh_endpoint
+    endpoint = args.connect if server is None else server.zenoh_endpoint
     try:
         with Client.zenoh([endpoint]) as client:
             paths = _play(client, args.mid_flight, out)

@@ -141,7 +141,10 @@ class MCCVResult:
         return rows
 
 
-def _folds(rng: np.random.Generator, n: int, folds: int, train_fraction: float) -> NDArray:
+def _folds(
+    rng: np.random.Generator, n: int, folds: int, train_fraction: float
+) -> tuple[NDArray[np.int64], int]:
+    """Row permutations of ``range(n)``, shape (folds, n), and how many rows train."""
     n_train = int(round(train_fraction * n))
     return np.stack([rng.permutation(n) for _ in range(folds)]), n_train
 

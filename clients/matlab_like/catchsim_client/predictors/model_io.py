@@ -35,7 +35,9 @@ def save_model(path: str | Path, model: NumpyFNN) -> Path:
     meta = {"format": FORMAT, "n_subnets": len(model.subnets), **model.metadata}
     arrays["metadata_json"] = np.array(json.dumps(meta))
     with path.open("wb") as fh:
-        np.savez(fh, **arrays)
+        # mypy matches the unpacked arrays against numpy 2's allow_pickle: bool keyword; naming
+        # allow_pickle here instead would store it as an array under numpy 1.26, which we support.
+        np.savez(fh, **arrays)  # type: ignore[arg-type]
     return path
 
 

@@ -23,7 +23,11 @@ Closure = Callable[[], Tensor]
 
 def _dot(a: list[Tensor], b: list[Tensor]) -> Tensor:
     """Per-problem inner product, shape (B,)."""
-    return sum((x * y).flatten(1).sum(1) for x, y in zip(a, b, strict=True))
+    total = sum((x * y).flatten(1).sum(1) for x, y in zip(a, b, strict=True))
+    # sum() of no terms is the int 0; every caller passes one tensor per parameter, and
+    # BatchedSCG refuses an empty parameter list.
+    assert isinstance(total, Tensor), "_dot needs at least one pair of tensors"
+    return total
 
 
 def _bcast(s: Tensor, like: Tensor) -> Tensor:
@@ -70,7 +74,14 @@ class ClosureLine:
                 p.copy_(w + _bcast(step, d) * d)
         with torch.enable_grad():
             loss = self.closure()
-        return loss.detach(), [p.grad.detach().clone() for p in self.params]
+        grads = []
+        for p in self.params:
+            if p.grad is None:
+                raise RuntimeError(
+                    "the closure must fill p.grad of every parameter (call backward on the loss)"
+                )
+            grads.append(p.grad.detach().clone())
+        return loss.detach(), grads
 
     def slope(self, step: Tensor) -> Tensor:
         return _dot(self.direction, self.evaluate(step)[1])
@@ -132,16 +143,19 @@ class BatchedSCG(Optimizer):
     def params(self) -> list[Tensor]:
         return self.param_groups[0]["params"]
 
-    def _initialise(self, line: Line) -> None:
-        self.perf, self.grad = line.evaluate(None)
+    def _initialise(self, line: Line) -> Tensor:
+        """Losses, gradients and search directions at the starting point; returns the losses."""
+        perf, self.grad = line.evaluate(None)
+        self.perf = perf
         self.direction = [-g for g in self.grad]
         line.set_direction(self.direction)
         self.nrmsqr = _dot(self.direction, self.direction)
-        dtype = self.perf.dtype
+        dtype = perf.dtype
         self.success = torch.ones(self.batch_size, dtype=torch.bool)
         self.lambdab = torch.zeros(self.batch_size, dtype=dtype)
         self.lambdak = torch.full((self.batch_size,), self.defaults["lambda_"], dtype=dtype)
         self.deltak = torch.zeros(self.batch_size, dtype=dtype)
+        return perf
 
     def gradient_norm(self) -> Tensor:
         """Norm of each problem's gradient at its current parameters, shape (B,)."""
@@ -157,8 +171,7 @@ class BatchedSCG(Optimizer):
     @torch.no_grad()
     def step_line(self, line: Line) -> Tensor:
         """One epoch through a :class:`Line`, for problems that evaluate along d cheaply."""
-        if self.perf is None:
-            self._initialise(line)
+        perf = self.perf if self.perf is not None else self._initialise(line)
         sigma = self.defaults["sigma"]
         live = ~self.frozen
         d, g, nrmsqr = self.direction, self.grad, self.nrmsqr
@@ -185,7 +198,7 @@ class BatchedSCG(Optimizer):
         alphak = torch.where(live, muk / deltak, torch.zeros_like(muk))
         alphak = torch.nan_to_num(alphak, nan=0.0, posinf=0.0, neginf=0.0)
         perf_new, g_new = line.evaluate(alphak)
-        difk = 2 * deltak * (self.perf - perf_new) / muk**2
+        difk = 2 * deltak * (perf - perf_new) / muk**2
 
         accept = (difk >= 0) & live
         line.move(alphak, accept)
@@ -214,13 +227,14 @@ class BatchedSCG(Optimizer):
         if bool(accept.any()):
             line.set_direction(self.direction)
         self.nrmsqr = nrmsqr_new
-        self.perf = torch.where(accept, perf_new, self.perf)
+        perf = torch.where(accept, perf_new, perf)
+        self.perf = perf
         self.success = torch.where(live, accept, self.success)
         self.deltak = torch.where(live, deltak, self.deltak)
         self.lambdak = torch.where(live, lambdak, self.lambdak)
         self.lambdab = torch.where(live, lambdab, self.lambdab)
         self.epoch += 1
-        return self.perf
+        return perf
 
     def select(self, index: Tensor) -> None:
         """Keep only the problems in ``index`` (1-D long), shrinking the batch.

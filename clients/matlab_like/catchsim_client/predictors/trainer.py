@@ -52,7 +52,7 @@ class TrainResult:
 
 def _make_optimizer(
     name: str, model: BatchedMLP, restart_every: Tensor, lr: float
-) -> torch.optim.Optimizer:
+) -> BatchedSCG | torch.optim.Adam | torch.optim.LBFGS:
     if name == "scg":
         return BatchedSCG(model.params, restart_every=restart_every)
     if name == "adam":
@@ -135,7 +135,7 @@ def train(
         reason[(val_fail >= patience).numpy()] = "validation"
         if epoch == max_iter:
             reason[:] = "max_iter"
-        if optimizer == "scg" and opt.perf is not None:
+        if isinstance(opt, BatchedSCG) and opt.perf is not None:
             reason[(opt.gradient_norm() <= min_grad).numpy()] = "min_grad"
         newly = torch.from_numpy(reason != "") & running
         if bool(newly.any()):
@@ -155,11 +155,12 @@ def train(
             if line is not None:
                 line.select(keep, live)
             ids, val_fail, running = ids[keep], val_fail[keep], running[keep]
-        if line is not None:
+        if isinstance(opt, BatchedSCG):
+            assert line is not None, "an MLPLine is built for every SCG run"
             opt.frozen = ~running
             train_loss = opt.step_line(line)
             val = line.val
-        elif optimizer == "lbfgs":
+        elif isinstance(opt, torch.optim.LBFGS):
             opt.step(scalar_closure)
             train_loss, val = model.mse(live)
         else:
