@@ -64,6 +64,12 @@ DISSERTATION = {
 """Chapter 3's test errors (its own synthetic data), from docs/method.md section 2."""
 
 
+def _rms(components: list[float | None]) -> float:
+    """Norm of per-axis RMS errors; NaN when an axis has none (an archetype that lacks it)."""
+    present = [c for c in components if c is not None]
+    return float(np.sqrt(sum(c**2 for c in present))) if len(present) == len(components) else np.nan
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment anticipation``."""
     add_common_arguments(parser)
@@ -93,8 +99,8 @@ def layout_rows(training: Training) -> list[dict[str, Any]]:
                 "best_fold": r["best_fold"],
                 "val_mse": r["val_mse"],
                 "test_mse": r["test_mse"],
-                "pos_rms": float(np.sqrt(sum(p**2 for p in pos))) if None not in pos else np.nan,
-                "vel_rms": float(np.sqrt(sum(v**2 for v in vel))) if None not in vel else np.nan,
+                "pos_rms": _rms(pos),
+                "vel_rms": _rms(vel),
                 **{
                     f"rmse_{a}": r[f"test_rmse_{a}"]
                     for a in ("vx", "vy", "vz")

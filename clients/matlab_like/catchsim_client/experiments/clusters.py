@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from catchsim_client.control.strategies import AnticipationStrategy
+from catchsim_client.control.strategies import AnticipationStrategy, Strategy
 from catchsim_client.dataset import ThrowDataset
 from catchsim_client.experiments.cache import cached_training
 from catchsim_client.experiments.figures import legend_outside, rate_errorbars, save_figure
@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
                 sweep,
                 cfg.train_workers,
             )
-            strategies = {
+            strategies: dict[str, Strategy] = {
                 "classical": base["classical"],
                 "anticipation (all data)": base["anticipation"],
                 "anticipation (cluster)": AnticipationStrategy(

@@ -282,9 +282,11 @@ def plot_trial(log: TrialLog, title: str, path: Path) -> Path:
     from catchsim_client.control.arm3r import Arm3R
 
     ee = Arm3R().forward(log.q)
+    truth = log.truth
+    assert truth is not None, "every played throw records its true flight"
     t_end = log.event_time if np.isfinite(log.event_time) else log.t[-1]
-    t = np.linspace(log.truth.t0, t_end, 200)
-    ball = log.truth.position(t)
+    t = np.linspace(truth.t0, t_end, 200)
+    ball = truth.position(t)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for ax, (j, label) in zip(axes, ((2, "z (m)"), (1, "y (m)")), strict=True):
         ax.plot(ball[:, 0], ball[:, j], color="tab:orange", label="ball (true flight)")

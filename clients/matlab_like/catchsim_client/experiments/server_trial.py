@@ -72,6 +72,12 @@ class ReleaseDetector:
     release_time: float | None = None
     detected_at: float | None = None
 
+    def found(self) -> tuple[float, float] | None:
+        """``(release_time, detected_at)`` (s, throw clock) once the release is found."""
+        if self.release_time is None or self.detected_at is None:
+            return None
+        return self.release_time, self.detected_at
+
     def add(self, t: float, sample: dict[str, Any]) -> None:
         """Feed one sample at throw-clock time ``t`` (s); a no-op once the release is found."""
         if self.release_time is not None or t < -_EPS:
@@ -363,9 +369,9 @@ def run_server_trial(
     flight = book.observations(t, truth)
     log.ball, log.ball_t = flight.flight, flight.flight_t
     log.missing = book.missing()
-    detector = book.detector
-    if detector.release_time is not None:
-        log.detected_release, log.detected_at = detector.release_time, detector.detected_at
+    found = book.detector.found()
+    if found is not None:
+        log.detected_release, log.detected_at = found
     return log
 
 

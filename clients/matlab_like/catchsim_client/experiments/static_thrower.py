@@ -16,7 +16,7 @@ import argparse
 from dataclasses import replace
 from typing import Any
 
-from catchsim_client.control.strategies import AnticipationStrategy
+from catchsim_client.control.strategies import AnticipationStrategy, Strategy
 from catchsim_client.dataset import anticipation_arrays
 from catchsim_client.experiments.cache import cached_training
 from catchsim_client.experiments.kinematic_trials import FNNRelease
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         cache, static.cv, static.test, "two", cfg.L, sweep, cfg.train_workers
     )
     base = standard_strategies(cfg, models["varied"].model)
-    strategies = {
+    strategies: dict[str, Strategy] = {
         "classical": base["classical"],
         **{
             f"anticipation ({name} net)": AnticipationStrategy(

@@ -127,7 +127,7 @@ class StudyConfig:
         }
 
 
-QUICK = {
+QUICK: dict[str, Any] = {
     "n_cv": 200,
     "n_test": 100,
     "n_trials": 30,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from catchsim_client.control.strategies import AnticipationStrategy, ClassicalStrategy
+from catchsim_client.control.strategies import AnticipationStrategy, ClassicalStrategy, Strategy
 from catchsim_client.experiments.figures import plot_lines
 from catchsim_client.experiments.kinematic_trials import FNNRelease
 from catchsim_client.experiments.study import begin, finish, run_methods
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     rows: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     for n in QUICK_SAMPLES if cfg.quick else SAMPLES:
-        strategies = {
+        strategies: dict[str, Strategy] = {
             "classical (start m)": ClassicalStrategy(n),
             "anticipation (switch k)": AnticipationStrategy(FNNRelease(model), n, start_on=cfg.L),
         }
