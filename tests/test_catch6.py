@@ -77,10 +77,20 @@ def test_a_path_that_misses_the_region_gives_no_samples() -> None:
     assert t.shape == (0,) and p.shape == (0, 3)
 
 
-def test_the_dmp_meets_a_retargeted_catch_point_on_time_with_the_final_velocity() -> None:
+@pytest.mark.parametrize("space", ["joint", "cartesian"])
+def test_the_dmp_meets_a_retargeted_catch_point_on_time_with_the_final_velocity(
+    space: str,
+) -> None:
     dt = 0.01
+    # in the sphere model a posture is its point, so both spaces must give the same move
     controller = Catch6Controller(
-        demonstration_dmp(), sphere_reach, np.full(3, 10.0), Region(SHOULDER, 0.9), dt
+        demonstration_dmp(),
+        sphere_reach,
+        np.full(3, 10.0),
+        Region(SHOULDER, 0.9),
+        dt,
+        space=space,
+        rule="earliest",
     )
     ee = SHOULDER + [0.3, 0.0, 0.0]
     first = controller.plan(_flight(), 0.0, ee, ee)
@@ -99,7 +109,12 @@ def test_the_dmp_meets_a_retargeted_catch_point_on_time_with_the_final_velocity(
     k = int(round(target.time / dt)) - 1
     assert np.linalg.norm(positions[k] - target.position) < 0.01
     velocity = (positions[k] - positions[k - 1]) / dt
-    wanted = controller.final_velocity(target.ball_velocity)
+    if space == "cartesian":
+        wanted = controller.final_velocity(target.ball_velocity)
+    else:
+        wanted = controller.final_joint_velocity(target.joint_velocity)
+        # the path's joint velocity is the ball's here (posture = point)
+        np.testing.assert_allclose(target.joint_velocity, target.ball_velocity, atol=1e-6)
     assert np.linalg.norm(velocity - wanted) < 0.1 * np.linalg.norm(wanted) + 0.02
 
 
@@ -138,8 +153,9 @@ def test_a_throw_through_the_reach_is_caught_over_zenoh_with_the_ideal_tracker()
         client.set_synchronous(True)
         info = client.info()
         reach, calls = server_reach(client)
+        qdot_max = info["joint_max_velocity"]
         controller = Catch6Controller(
-            demonstration_dmp(), reach, info["joint_max_velocity"], region, info["control_dt"]
+            demonstration_dmp(n_dims=len(qdot_max)), reach, qdot_max, region, info["control_dt"]
         )
         log = run_catch6_trial(
             client,

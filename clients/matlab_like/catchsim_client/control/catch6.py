@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,9 +52,20 @@ PATH_SPACING = 0.01
 the predicted path whatever the spacing; the spacing only sets how finely the earliest
 reachable instant is found."""
 TIME_MARGIN = 1.5
-"""Factor on the joint-limited travel time: the server's motors accelerate at finite
-torque and the DMP's Cartesian path is not the joint-space straight line, so a point that
-the fastest joint reaches exactly in time at full speed is reached late."""
+"""Factor on the joint-limited travel time of the Cartesian primitive: the server's motors
+accelerate at finite torque and the DMP's Cartesian path is not the joint-space straight
+line, so a point that the fastest joint reaches exactly in time at full speed is reached
+late."""
+JOINT_TIME_MARGIN = 2.0
+"""Factor on the joint-limited travel time of the joint-space primitive: a minimum-jerk
+move from rest peaks at 1.875 times its mean speed, and the re-targeted primitive starts
+each correction from the speed it already has (about 7 % more)."""
+MAX_FINAL_JOINT_SPEED = 0.5
+"""Fraction of each joint's speed limit the joint-space final velocity may ask for, so the
+primitive's end stays inside what the motors follow."""
+BRANCH_JUMP = 0.3
+"""rad: neighbouring path postures farther apart than this on some joint lie on different
+IK branches; no final velocity is taken from such a difference."""
 VELOCITY_FRACTION = 0.2
 """Final hand velocity as a fraction of the ball's velocity at the catch point (see
 :meth:`Catch6Controller.final_velocity`)."""
@@ -153,6 +165,9 @@ class CatchTarget:
         Joint-limited travel time from the posture at planning, with the margin.
     on_time : bool
         The ball arrives after ``time_needed``; False for a best-effort target.
+    joint_velocity : ndarray, shape (n_joints,), rad/s
+        Joint velocity that moves the catch zone along with the ball there (finite
+        differences of the path's IK postures; zero across an IK branch change).
     """
 
     position: Array
@@ -161,6 +176,7 @@ class CatchTarget:
     joints: Array
     time_needed: float
     on_time: bool
+    joint_velocity: Array
 
 
 def path_samples(
@@ -226,8 +242,10 @@ def choose_catch(
     t_now: float,
     margin: float = TIME_MARGIN,
     comfortable: NDArray[np.bool_] | None = None,
+    joint_velocity: Array | None = None,
+    rule: Literal["earliest", "nearest"] = "earliest",
 ) -> CatchTarget | None:
-    """The earliest path sample the arm reaches in time.
+    """The path sample the arm reaches in time: the earliest, or the nearest in joint time.
 
     Samples flagged ``comfortable`` come first: near the edge of the reach the arm is
     stretched out, each centimetre costs large joint motions and a later, corrected
@@ -252,6 +270,12 @@ def choose_catch(
     margin : float
     comfortable : ndarray of bool, shape (n,), optional
         Samples well inside the reach (all if omitted).
+    joint_velocity : ndarray, shape (n, n_joints), rad/s, optional
+        Joint velocity moving with the ball at each sample (zero if omitted).
+    rule : {"earliest", "nearest"}
+        ``earliest``: the first on-time sample (comfortable ones first). ``nearest``: the
+        on-time sample needing the least joint time, the most slack for a later correction
+        and the least motion.
 
     Returns
     -------
@@ -264,7 +288,9 @@ def choose_catch(
     slack = (t - t_now) - need
     on_time = ik.reachable & (slack >= 0.0)
     preferred = on_time if comfortable is None else on_time & comfortable
-    if np.any(preferred):
+    if rule == "nearest" and np.any(on_time):
+        i = int(np.argmin(np.where(on_time, need, np.inf)))
+    elif np.any(preferred):
         i = int(np.argmax(preferred))
     elif np.any(on_time):
         i = int(np.argmax(on_time))
@@ -277,35 +303,74 @@ def choose_catch(
         joints=ik.positions[i].copy(),
         time_needed=float(need[i]),
         on_time=bool(on_time[i]),
+        joint_velocity=np.zeros(ik.positions.shape[1])
+        if joint_velocity is None
+        else joint_velocity[i].copy(),
     )
 
 
-def demonstration_dmp(
-    n_basis: int = 50, duration: float = 1.0, dt: float = 0.01
-) -> FinalVelocityDMP:
-    """The Cartesian primitive, learned once from a minimum-jerk demonstration.
+def path_joint_velocity(t: Array, q: Array, jump: float = BRANCH_JUMP) -> Array:
+    """Joint velocities along a path of IK postures, by finite differences.
 
-    A 3-D straight minimum-jerk move of 1 m along each axis in ``duration`` s, from rest to
-    rest. Goals, durations and final velocities of the catches are the primitive's spatial
-    and temporal scaling and its final-velocity adaptation, not new demonstrations.
+    Parameters
+    ----------
+    t : ndarray, shape (n,), s
+    q : ndarray, shape (n, n_joints), rad
+        Postures of consecutive path samples (solved as a path).
+    jump : float, rad
+        A neighbour farther than this on any joint is on another IK branch: that side's
+        difference is not used (zero velocity when both sides jump).
+
+    Returns
+    -------
+    qd : ndarray, shape (n, n_joints), rad/s
+    """
+    n = len(t)
+    if n < 2:
+        return np.zeros_like(q)
+    dq = np.diff(q, axis=0) / np.diff(t)[:, None]
+    ok = np.max(np.abs(np.diff(q, axis=0)), axis=1) <= jump
+    fwd = np.vstack([np.where(ok[:, None], dq, np.nan), np.full((1, q.shape[1]), np.nan)])
+    bwd = np.vstack([np.full((1, q.shape[1]), np.nan), np.where(ok[:, None], dq, np.nan)])
+    both = np.stack([fwd, bwd])
+    count = np.sum(np.isfinite(both[..., 0]), axis=0)
+    total = np.nansum(both, axis=0)
+    return np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], 0.0)
+
+
+def demonstration_dmp(
+    n_basis: int = 50, duration: float = 1.0, dt: float = 0.01, n_dims: int = 3
+) -> FinalVelocityDMP:
+    """The primitive, learned once from a minimum-jerk demonstration.
+
+    A straight minimum-jerk move of 1 unit (m, or rad for a joint-space primitive) along
+    each of ``n_dims`` axes in ``duration`` s, from rest to rest. Goals, durations and
+    final velocities of the catches are the primitive's spatial and temporal scaling and
+    its final-velocity adaptation, not new demonstrations.
 
     Returns
     -------
     dmp : FinalVelocityDMP
-        Fitted, ``n_dims = 3``.
+        Fitted.
     """
     t = np.arange(round(duration / dt) + 1) * dt
-    y, yd, ydd = min_jerk(t, np.zeros(3), np.ones(3))
-    return FinalVelocityDMP(n_dims=3, n_basis=n_basis).fit(t, y, yd, ydd)
+    y, yd, ydd = min_jerk(t, np.zeros(n_dims), np.ones(n_dims))
+    return FinalVelocityDMP(n_dims=n_dims, n_basis=n_basis).fit(t, y, yd, ydd)
+
+
+Space = Literal["joint", "cartesian"]
+"""Where the primitive runs: over the six joints towards the catch point's IK posture, or
+over the catch-zone centre's position through the server's IK every step."""
 
 
 class Catch6Controller:
-    """Catch point selection and the re-targeted Cartesian DMP of one throw.
+    """Catch point selection and the re-targeted DMP of one throw.
 
     Parameters
     ----------
     dmp : FinalVelocityDMP
-        Fitted 3-D primitive (:func:`demonstration_dmp`); shared, never modified.
+        Fitted primitive (:func:`demonstration_dmp`): ``n_dims = n_joints`` for
+        ``space="joint"``, 3 for ``"cartesian"``; shared, never modified.
     reach : Reach
         The IK of a list of targets (the server's ``solve_ik``).
     qdot_max : array_like, shape (n_joints,), rad/s
@@ -313,12 +378,22 @@ class Catch6Controller:
     dt : float, s
         Control step.
     margin, velocity_fraction, max_final_speed, lock_time : float
-        See :data:`TIME_MARGIN`, :data:`VELOCITY_FRACTION`, :data:`MAX_FINAL_SPEED`,
+        See :data:`TIME_MARGIN` (:data:`JOINT_TIME_MARGIN` for the joint space, the
+        default when None), :data:`VELOCITY_FRACTION`, :data:`MAX_FINAL_SPEED`,
         :data:`LOCK_TIME`.
     use_approach : bool
         Also ask the IK to open the catch zone against the ball. Off by default: on six
         oracle throws with the ideal tracker it made ``solve_ik`` 3 to 5 times slower
         (300 against 60 ms median per re-plan) and caught 1 of 6 against 3 of 6.
+    space : {"joint", "cartesian"}
+        ``joint`` (default): the primitive runs over the joints to the catch point's IK
+        posture, sent as joint position targets; each joint's speed need is then what the
+        time check sees. ``cartesian``: the primitive runs over the catch-zone centre and
+        the server solves each step's IK (the arm lags where that path needs more than the
+        joints' limits).
+    rule : {"earliest", "nearest"}
+        Catch-point rule of :func:`choose_catch`; by default ``nearest`` in joint space,
+        ``earliest`` in Cartesian space.
 
     Attributes
     ----------
@@ -335,20 +410,28 @@ class Catch6Controller:
         qdot_max: ArrayLike,
         region: Region,
         dt: float = 0.01,
-        margin: float = TIME_MARGIN,
+        margin: float | None = None,
         velocity_fraction: float = VELOCITY_FRACTION,
         max_final_speed: float = MAX_FINAL_SPEED,
         lock_time: float = LOCK_TIME,
         use_approach: bool = False,
+        space: Space = "joint",
+        rule: Literal["earliest", "nearest"] | None = None,
     ) -> None:
-        if dmp.n_dims != 3:
-            raise ValueError(f"the primitive must be 3-D (Cartesian), got n_dims={dmp.n_dims}")
+        self.qdot_max = np.asarray(qdot_max, dtype=float)
+        if space not in ("joint", "cartesian"):
+            raise ValueError(f"space must be 'joint' or 'cartesian', got {space!r}")
+        wanted = len(self.qdot_max) if space == "joint" else 3
+        if dmp.n_dims != wanted:
+            raise ValueError(f"a {space}-space primitive must be {wanted}-D, got {dmp.n_dims}")
         self.dmp = dmp
         self.reach = reach
-        self.qdot_max = np.asarray(qdot_max, dtype=float)
         self.region = region
         self.dt = float(dt)
-        self.margin = float(margin)
+        self.space: Space = space
+        default_margin = JOINT_TIME_MARGIN if space == "joint" else TIME_MARGIN
+        self.margin = float(default_margin if margin is None else margin)
+        self.rule = rule if rule is not None else "nearest" if space == "joint" else "earliest"
         self.velocity_fraction = float(velocity_fraction)
         self.max_final_speed = float(max_final_speed)
         self.lock_time = float(lock_time)
@@ -373,6 +456,16 @@ class Catch6Controller:
             v *= self.max_final_speed / speed
         return v
 
+    def final_joint_velocity(self, joint_velocity: Array) -> Array:
+        """The joint-space final velocity: the same fraction of the ball-following joint
+        velocity, scaled down so no joint is asked more than :data:`MAX_FINAL_JOINT_SPEED`
+        of its limit."""
+        v = self.velocity_fraction * np.asarray(joint_velocity, dtype=float)
+        worst = float(np.max(np.abs(v) / self.qdot_max))
+        if worst > MAX_FINAL_JOINT_SPEED:
+            v *= MAX_FINAL_JOINT_SPEED / worst
+        return v
+
     def plan(
         self, prediction: Parabola, t_now: float, q_now: ArrayLike, ee_now: ArrayLike
     ) -> CatchTarget | None:
@@ -387,9 +480,9 @@ class Catch6Controller:
         prediction : Parabola
         t_now : float, s
         q_now : array_like, shape (n_joints,), rad
-            Measured joint positions.
+            Measured joint positions (the joint-space primitive's start if not running).
         ee_now : array_like, shape (3,), m
-            Measured catch-zone centre (the primitive's start if it is not running).
+            Measured catch-zone centre (the Cartesian primitive's start if not running).
 
         Returns
         -------
@@ -407,34 +500,50 @@ class Catch6Controller:
         approach = v[0] / max(float(np.linalg.norm(v[0])), 1e-9) if self.use_approach else None
         ik = self.reach(p, q_now, approach)
         target = choose_catch(
-            t, p, v, ik, q_now, self.qdot_max, t_now, self.margin, self.region.comfortable(p)
+            t,
+            p,
+            v,
+            ik,
+            q_now,
+            self.qdot_max,
+            t_now,
+            self.margin,
+            self.region.comfortable(p),
+            path_joint_velocity(t, ik.positions),
+            self.rule,
         )
         if target is None:
             return self.target
         self.target = target
-        self._retarget(target, t_now, ee_now)
+        start = q_now if self.space == "joint" else ee_now
+        self._retarget(target, t_now, start)
         return target
 
-    def _retarget(self, target: CatchTarget, t_now: float, ee_now: ArrayLike) -> None:
+    def _retarget(self, target: CatchTarget, t_now: float, start: ArrayLike) -> None:
         left = max(target.time - t_now, self.dt)
-        goal_velocity = self.final_velocity(target.ball_velocity)
+        if self.space == "joint":
+            goal, goal_velocity = target.joints, self.final_joint_velocity(target.joint_velocity)
+        else:
+            goal, goal_velocity = target.position, self.final_velocity(target.ball_velocity)
         if self.stepper is not None:
             fraction = 1.0 + np.log(max(self.stepper.x, 1e-300)) / self.dmp.alpha_x
             if fraction >= MIN_PHASE_LEFT:
-                self._change = (target.position, left / fraction, goal_velocity)
+                self._change = (goal, left / fraction, goal_velocity)
                 return
             y0, yd0, ydd0 = self.stepper.y, self.stepper.yd, self.stepper.ydd
         else:
-            y0, yd0, ydd0 = np.asarray(ee_now, dtype=float), np.zeros(3), np.zeros(3)
+            y0 = np.asarray(start, dtype=float)
+            yd0, ydd0 = np.zeros_like(y0), np.zeros_like(y0)
         self.stepper = self.dmp.start(
-            y0=y0, yd0=yd0, ydd0=ydd0, goal=target.position, tau=left, goal_velocity=goal_velocity
+            y0=y0, yd0=yd0, ydd0=ydd0, goal=goal, tau=left, goal_velocity=goal_velocity
         )
         self._change = None
 
     def command(self) -> Array | None:
-        """Advance the primitive by one control step; its position (3,), m, or None.
+        """Advance the primitive by one control step; its position or None.
 
-        None until the first catch point: the arm holds its posture.
+        Joint positions (n_joints,), rad, in joint space; the catch-zone centre (3,), m, in
+        Cartesian space. None until the first catch point: the arm holds its posture.
         """
         if self.stepper is None:
             return None

@@ -172,7 +172,6 @@ def run_server(
     from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
     from catchsim_client.experiments.server_trial import ReleaseDetector
 
-    dmp = demonstration_dmp()
     region = xarm6_region(scene.robot.base_position)
     idle = idle_steps(scene)
     logs: dict[str, list[Catch6Log]] = {}
@@ -181,6 +180,7 @@ def run_server(
         info = client.info()
         dt, qdot_max = float(info["control_dt"]), info["joint_max_velocity"]
         reach, calls = server_reach(client)
+        dmp = demonstration_dmp(n_dims=len(qdot_max))
         bar = tqdm(total=len(methods) * len(seeds), desc=f"catch6 {label}", unit="throw")
         for name, strategy in methods.items():
             logs[name] = []

@@ -49,8 +49,9 @@ class Catch6Log(TrialLog):
     ----------
     ee : ndarray, shape (K, 3), m
         Measured catch-zone centre at ``t`` (the step replies' ``ee_position``).
-    command : ndarray, shape (K, 3), m
-        DMP position sent for the step after ``t`` (NaN while holding).
+    command : ndarray, shape (K, 3), m, or (K, n_joints), rad
+        DMP position sent for the step after ``t`` (the catch-zone centre, or the joints
+        for a joint-space primitive; NaN while holding).
     plan_t : ndarray, shape (P,), s
         Times of the re-plans.
     goals : ndarray, shape (P, 3), m
@@ -185,6 +186,8 @@ def run_catch6_trial(
     q = np.asarray(reply["joints"]["positions"], dtype=float)
     ee = np.asarray(reply["ee_position"], dtype=float)
     t = float(reply["time"]) - t_start
+    width = 3 if controller.space == "cartesian" else len(q)
+    handles = None if controller.space == "cartesian" else client.info()["joint_handles"]
     seen = 0
     times, qs, ees, commands, client_s, wire_s = [], [], [], [], [], []
     plan_t, goals, goal_times, on_time = [], [], [], []
@@ -209,9 +212,12 @@ def run_catch6_trial(
         times.append(t)
         qs.append(q)
         ees.append(ee)
-        commands.append(np.full(3, np.nan) if position is None else position)
+        commands.append(np.full(width, np.nan) if position is None else position)
         if position is None:
             reply = client.call("step", n=1)
+        elif handles is not None:
+            targets = {"handles": handles, "positions": [float(v) for v in position]}
+            reply = client.call("step", n=1, joint_targets=targets)
         else:
             reply = client.call("step", n=1, ee_target=_ee_target(position, controller))
         wire = time.perf_counter() - toc
@@ -225,7 +231,7 @@ def run_catch6_trial(
             times.append(t)
             qs.append(q)
             ees.append(ee)
-            commands.append(np.full(3, np.nan))
+            commands.append(np.full(width, np.nan))
             break
     log.t, log.q, log.ee, log.command = (
         np.array(times),
