@@ -15,6 +15,7 @@ from catchsim_client.control.catch6 import (
     Region,
     choose_catch,
     demonstration_dmp,
+    path_joint_velocity,
     path_samples,
     time_needed,
 )
@@ -69,6 +70,38 @@ def test_no_reachable_sample_gives_none_and_a_late_arm_gets_its_best_effort() ->
     assert late is not None and not late.on_time
     slack = (t - 0.0) - time_needed(SHOULDER + [0, 0, -5.0], ik.positions, np.ones(3))
     assert late.time == pytest.approx(t[ik.reachable][np.argmax(slack[ik.reachable])])
+
+
+def test_the_nearest_rule_takes_the_on_time_sample_needing_the_least_joint_time() -> None:
+    flight = _flight()
+    t, p = path_samples(flight, 0.0, Region(SHOULDER, 0.9), spacing=0.01)
+    ik = sphere_reach(p, np.zeros(3), None)
+    v = flight.velocity(t)
+    # the hand waits 2 cm off the middle of the reachable stretch
+    middle = np.flatnonzero(ik.reachable)[ik.reachable.sum() // 2]
+    start = p[middle] + [0.0, 0.0, 0.02]
+    qdot = np.full(3, 2.0)
+    near = choose_catch(t, p, v, ik, start, qdot, 0.0, margin=2.0, rule="nearest")
+    first = choose_catch(t, p, v, ik, start, qdot, 0.0, margin=2.0, rule="earliest")
+    assert near is not None and first is not None and near.on_time and first.on_time
+    need = time_needed(start, ik.positions, qdot, 2.0)
+    on_time = ik.reachable & (t >= need)
+    assert near.time_needed == pytest.approx(need[on_time].min())
+    # the earliest on-time sample is the path's entry, the nearest the one by the hand
+    assert near.time > first.time and near.time_needed < first.time_needed
+
+
+def test_path_joint_velocity_differences_consecutive_postures_but_not_across_a_branch() -> None:
+    t = np.arange(5) * 0.01
+    q = np.outer(t, [1.0, -2.0])
+    np.testing.assert_allclose(path_joint_velocity(t, q), np.tile([1.0, -2.0], (5, 1)))
+    flipped = q.copy()
+    flipped[3:, 0] += 3.0  # another IK branch from sample 3 on
+    qd = path_joint_velocity(t, flipped)
+    # samples 2 and 3 keep their one-sided difference on their own branch
+    np.testing.assert_allclose(qd[2], [1.0, -2.0])
+    np.testing.assert_allclose(qd[3], [1.0, -2.0])
+    assert path_joint_velocity(t[:1], q[:1]).shape == (1, 2)
 
 
 def test_a_path_that_misses_the_region_gives_no_samples() -> None:
