@@ -7,26 +7,24 @@ Per prediction update (a new tracker sample, 30 Hz with the scene's camera):
    surely cannot leave are dropped on the client, the rest go to the server's IK in one
    ``solve_ik`` round trip (each target seeded with the previous one's solution, so the
    path is solved as a path).
-2. The catch point is the earliest sample that is reachable (IK residual within
-   tolerance) *in time*: the time the fastest-moving joint needs at its speed limit,
-   ``margin * max_j |q_j - q_now_j| / qdot_max_j``, is at most the time the ball takes to
-   get there (:func:`choose_catch`).
-3. The end-effector's path to it is a 3-D Cartesian
-   :class:`~catchsim_client.control.dmp.FinalVelocityDMP`, learned once from one
-   minimum-jerk demonstration (:func:`demonstration_dmp`). The running primitive is
-   re-targeted (goal, tau, final velocity) at every update, and its position goes to the
-   server every 10 ms control step as ``step {ee_target}``; the server turns it into joint
-   targets with its IK (:class:`Catch6Controller`).
+2. The catch point is a sample that is reachable (IK residual within tolerance) *in
+   time*: ``margin * max_j |q_j - q_now_j| / qdot_max_j`` is at most the time the ball
+   takes to get there; of those, the one needing the least joint time
+   (:func:`choose_catch`, rule ``nearest``).
+3. The arm's path to it is a :class:`~catchsim_client.control.dmp.FinalVelocityDMP` over
+   the six joints towards the point's IK posture, learned once from one minimum-jerk
+   demonstration (:func:`demonstration_dmp`), re-targeted (goal, tau, final velocity) at
+   every update; its joint positions go to the server every 10 ms control step as
+   ``step {joint_targets}`` (:class:`Catch6Controller`).
 
-Why Cartesian and not joint space: the catch is a condition on the end-effector's
-position against the ball, and the final velocity the primitive is asked to reach (moving
-with the ball) is a Cartesian velocity. In joint space both would need the IK of the catch
-point and the Jacobian at it, the straight joint-space path would wander in Cartesian
-space (through the ball's path or away from it), and a re-planned catch point would move
-all six goals in ways that have no simple bound. The server owns the arm's model (URDF,
-limits, catch offset), so asking it for the posture keeps the client free of a second copy
-of the kinematics; the price is that the joint speed limits are only checked at the catch
-point (step 2), not along the way.
+Why joint space: each joint's speed is then the primitive's own, so the time check at the
+catch point covers the whole move. A Cartesian primitive through the server's per-step IK
+(``space="cartesian"``, kept for comparison) asks for several times the joints' limits
+above the shoulder, where a 15 cm move of the hand takes up to 1.4 rad on joint 3, and the
+arm lags it by tens of centimetres (docs/catch6.md). The postures come from the server's
+IK (one ``solve_ik`` round trip per update), so the client holds no copy of the
+kinematics; the final joint velocity is the finite difference of neighbouring path
+postures (:func:`path_joint_velocity`), so it needs no Jacobian either.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 The xArm6 of the ``catch_6dof`` scene, remote-controlled in the server: the client sees the
 ball only through the tracker samples of the ``step`` replies (the scene's rendered depth
 camera, 160 x 120 at 30 Hz with depth noise, by default), predicts its flight, chooses the
-catch point with the server's IK and drives the end-effector along a Cartesian DMP
+catch point with the server's IK and drives the joints along a DMP to its posture
 (:mod:`~catchsim_client.control.catch6`, loop in
 :mod:`~catchsim_client.experiments.catch6_trial`). Success is the server's ``catch``
 event before ``floor``.

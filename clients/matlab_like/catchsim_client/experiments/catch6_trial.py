@@ -7,8 +7,9 @@ book, release detection, strategies and events) with the 6-DOF controller of
 
 1. if the reply brought new tracker samples, the strategy predicts the flight and the
    controller re-plans (catch point by one ``solve_ik`` round trip, the DMP re-targeted);
-2. the DMP advances one step and its position goes out as ``step {ee_target}`` (a plain
-   ``step`` while there is no catch point yet: the arm holds its home posture).
+2. the DMP advances one step and its position goes out as ``step {joint_targets}`` (or
+   ``step {ee_target}`` for a Cartesian primitive; a plain ``step`` while there is no
+   catch point yet: the arm holds its home posture).
 
 With the scene's 30 Hz camera a prediction changes every third or fourth step only, so
 re-planning on new samples gives every update its plan and no step a redundant one.
