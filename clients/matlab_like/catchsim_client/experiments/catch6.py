@@ -3,7 +3,7 @@
 The xArm6 of the ``catch_6dof`` scene, remote-controlled in the server: the client sees the
 ball only through the tracker samples of the ``step`` replies (the scene's rendered depth
 camera, 160 x 120 at 30 Hz with depth noise, by default), predicts its flight, chooses the
-catch point with the server's IK and drives the end-effector along a Cartesian DMP
+catch point with the server's IK and drives the joints along a DMP to its posture
 (:mod:`~catchsim_client.control.catch6`, loop in
 :mod:`~catchsim_client.experiments.catch6_trial`). Success is the server's ``catch``
 event before ``floor``.
@@ -179,7 +179,6 @@ def run_server(
     from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
     from catchsim_client.experiments.server_trial import ReleaseDetector
 
-    dmp = demonstration_dmp()
     region = xarm6_region(scene.robot.base_position)
     idle = idle_steps(scene)
     logs: dict[str, list[Catch6Log]] = {}
@@ -188,6 +187,7 @@ def run_server(
         info = client.info()
         dt, qdot_max = float(info["control_dt"]), info["joint_max_velocity"]
         reach, calls = server_reach(client)
+        dmp = demonstration_dmp(n_dims=len(qdot_max))
         bar = tqdm(total=len(methods) * len(seeds), desc=f"catch6 {label}", unit="throw")
         for name, strategy in methods.items():
             logs[name] = []

@@ -7,8 +7,9 @@ book, release detection, strategies and events) with the 6-DOF controller of
 
 1. if the reply brought new tracker samples, the strategy predicts the flight and the
    controller re-plans (catch point by one ``solve_ik`` round trip, the DMP re-targeted);
-2. the DMP advances one step and its position goes out as ``step {ee_target}`` (a plain
-   ``step`` while there is no catch point yet: the arm holds its home posture).
+2. the DMP advances one step and its position goes out as ``step {joint_targets}`` (or
+   ``step {ee_target}`` for a Cartesian primitive; a plain ``step`` while there is no
+   catch point yet: the arm holds its home posture).
 
 With the scene's 30 Hz camera a prediction changes every third or fourth step only, so
 re-planning on new samples gives every update its plan and no step a redundant one.
@@ -49,8 +50,9 @@ class Catch6Log(TrialLog):
     ----------
     ee : ndarray, shape (K, 3), m
         Measured catch-zone centre at ``t`` (the step replies' ``ee_position``).
-    command : ndarray, shape (K, 3), m
-        DMP position sent for the step after ``t`` (NaN while holding).
+    command : ndarray, shape (K, 3), m, or (K, n_joints), rad
+        DMP position sent for the step after ``t`` (the catch-zone centre, or the joints
+        for a joint-space primitive; NaN while holding).
     plan_t : ndarray, shape (P,), s
         Times of the re-plans.
     goals : ndarray, shape (P, 3), m
@@ -185,6 +187,8 @@ def run_catch6_trial(
     q = np.asarray(reply["joints"]["positions"], dtype=float)
     ee = np.asarray(reply["ee_position"], dtype=float)
     t = float(reply["time"]) - t_start
+    width = 3 if controller.space == "cartesian" else len(q)
+    handles = None if controller.space == "cartesian" else client.info()["joint_handles"]
     seen = 0
     times, qs, ees, commands, client_s, wire_s = [], [], [], [], [], []
     plan_t, goals, goal_times, on_time = [], [], [], []
@@ -209,9 +213,12 @@ def run_catch6_trial(
         times.append(t)
         qs.append(q)
         ees.append(ee)
-        commands.append(np.full(3, np.nan) if position is None else position)
+        commands.append(np.full(width, np.nan) if position is None else position)
         if position is None:
             reply = client.call("step", n=1)
+        elif handles is not None:
+            targets = {"handles": handles, "positions": [float(v) for v in position]}
+            reply = client.call("step", n=1, joint_targets=targets)
         else:
             reply = client.call("step", n=1, ee_target=_ee_target(position, controller))
         wire = time.perf_counter() - toc
@@ -225,7 +232,7 @@ def run_catch6_trial(
             times.append(t)
             qs.append(q)
             ees.append(ee)
-            commands.append(np.full(3, np.nan))
+            commands.append(np.full(width, np.nan))
             break
     log.t, log.q, log.ee, log.command = (
         np.array(times),
