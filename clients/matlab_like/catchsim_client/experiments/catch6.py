@@ -41,6 +41,7 @@ from catchsim_client.experiments.cache import cached_dataset, cached_training
 from catchsim_client.experiments.catch6_trial import Catch6Log
 from catchsim_client.experiments.figures import save_figure
 from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.stats import wilson_interval
 from catchsim_client.experiments.study_config import (
     StudyConfig,
     add_common_arguments,
@@ -203,16 +204,6 @@ def run_server(
     return logs
 
 
-def success_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a success rate ``k / n`` (NaN, NaN for ``n = 0``)."""
-    if n == 0:
-        return float("nan"), float("nan")
-    from scipy.stats import binomtest
-
-    ci = binomtest(k, n).proportion_ci(confidence_level=level, method="wilson")
-    return float(ci.low), float(ci.high)
-
-
 def trial_rows(runs: dict[str, ServerRun]) -> list[dict[str, Any]]:
     """One CSV row per perception, method and throw."""
     rows = []
@@ -263,7 +254,7 @@ def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for key in dict.fromkeys((r["perception"], r["method"]) for r in rows):
         sub = [r for r in rows if (r["perception"], r["method"]) == key]
         n, caught = len(sub), sum(r["caught"] for r in sub)
-        low, high = success_interval(caught, n)
+        low, high = wilson_interval(caught, n)
         inside = [r for r in sub if r["inside_aim"]]
         approach = np.array([r["closest_approach_m"] for r in sub])
         error = np.array([r["prediction_error_m"] for r in sub])
@@ -350,9 +341,11 @@ def plot_path(log: Catch6Log, title: str, path: Path) -> Path:
     plt = _pyplot()
     fig = plt.figure(figsize=(7, 5.5))
     ax = fig.add_subplot(projection="3d")
+    truth = log.truth
+    assert truth is not None, "every played throw records its true flight"
     t_end = log.event_time if math.isfinite(log.event_time) else log.t[-1]
-    t = np.linspace(log.truth.t0, t_end, 200)
-    ball = log.truth.position(t)
+    t = np.linspace(truth.t0, t_end, 200)
+    ball = truth.position(t)
     ax.plot(*ball.T, color="tab:orange", label="ball (true flight)")
     if len(log.ball):
         ax.plot(*log.ball.T, ".", ms=4, color="tab:red", label="ball samples (tracker)")
@@ -447,8 +440,10 @@ def run(args: argparse.Namespace) -> int:
     methods = {k: v for k, v in strategies(cfg, model).items() if k in chosen}
     seeds = trial_seeds(cfg.seed, n)
 
+    # perception row -> (extra server flags, endpoint of a running server or None)
+    rows_to_run: dict[str, tuple[list[str], str | None]]
     if args.connect is not None:
-        rows_to_run = {"connected": (None, args.connect)}
+        rows_to_run = {"connected": ([], args.connect)}
     else:
         rows_to_run = {"camera": ([], None)}
         if not args.no_ideal:

@@ -251,9 +251,9 @@ def run_catch6_trial(
     flight = book.observations(t, truth)
     log.ball, log.ball_t = flight.flight, flight.flight_t
     log.missing = book.missing()
-    if book.detector.release_time is not None:
-        log.detected_release = book.detector.release_time
-        log.detected_at = book.detector.detected_at
+    found = book.detector.found()
+    if found is not None:
+        log.detected_release, log.detected_at = found
     return log
 
 
