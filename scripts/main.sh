@@ -5,8 +5,8 @@
 # 2. the same study closed over the wire: an embedded catch_3r scene server (started on
 #    free loopback ports and stopped afterwards) throws, tracks and judges the catches;
 # 3. the 6-DOF catch on the default scene catch_6dof (docs/catch6.md): the xArm6 driven by
-#    a re-targeted Cartesian DMP through the server's IK, seeing the ball only through the
-#    rendered depth camera (and, as a comparison row, the ideal tracker at 40 dB).
+#    a DMP re-targeted to the server's IK posture of each new catch point, seeing the ball
+#    only through the rendered depth camera (and, as a comparison row, the ideal tracker).
 # Results land in results/anticipation/, results/server_catch/ and results/catch6/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
