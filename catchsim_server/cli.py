@@ -77,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--token",
         default=os.environ.get(TOKEN_ENV),
-        help=f"shared token every call must present (default: ${TOKEN_ENV})",
+        help=f"shared token every call must present; zenoh sessions must also authenticate "
+        f"with it (user 'catchsim', the token as password) (default: ${TOKEN_ENV})",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of throws and noise")
     p.add_argument(
@@ -209,13 +210,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.no_zenoh:
         import zenoh
 
-        from catchsim_server.transports.zenoh_config import DEFAULT_LISTEN, zenoh_config
+        from catchsim_server.transports.zenoh_config import DEFAULT_LISTEN, open_session
 
         listen = args.listen or [DEFAULT_LISTEN]
         try:
-            session = zenoh.open(
-                zenoh_config(args.mode, listen, args.connect, args.multicast_scouting)
+            session = open_session(
+                args.mode, listen, args.connect, args.multicast_scouting, token=args.token
             )
+        except ValueError as exc:
+            service.close()
+            return _fail(f"bad --{exc}")
         except zenoh.ZError as exc:
             service.close()
             return _fail(f"cannot open zenoh on {', '.join(listen)}: {exc}")

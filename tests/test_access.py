@@ -25,9 +25,12 @@ def test_calls_without_the_right_token_are_refused(guarded: EmbeddedServer) -> N
             )
             assert r.status_code == 401
             assert r.json()["error"]["code"] == "unauthenticated"
+        # zenoh refuses such a session at the transport (tests/test_zenoh_auth.py)
         with pytest.raises(RemoteError) as err:
-            ZenohWire([guarded.zenoh_endpoint], scene="catch_6dof", token=token).call("info", {})
-        assert err.value.code == "unauthenticated"
+            ZenohWire([guarded.zenoh_endpoint], "catch_6dof", token=token, timeout=1).call(
+                "info", {}
+            )
+        assert err.value.code == "unavailable"
     ok = HttpWire(guarded.http_url, token="s3cret")
     assert ok.call("info", {})["scene"] == "catch_6dof"
     ok.close()

@@ -2,16 +2,35 @@
 
 Flags follow the zenoh-python examples: ``--mode``, ``--connect``, ``--listen``. Multicast
 scouting is off unless asked for, since endpoints are explicit and loopback by default.
+
+With a token, sessions authenticate each other with zenoh's user/password transport
+authentication (``transport/auth/usrpwd``) under the user :data:`AUTH_USER` and the token as
+password: a session without them cannot open a transport with the server's, so it neither
+sees the server's publications and queries nor reaches its queryable. zenoh reads the
+``user:password`` dictionary from a file when the session opens; :func:`open_session`
+writes it to a private temporary file (mode 0600) and removes it once the session is open.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 from collections.abc import Sequence
 
 import zenoh
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+AUTH_USER = "catchsim"
+"""The zenoh user name every session of a token-protected deployment presents."""
+
+
+def check_token(token: str) -> None:
+    """Raise ValueError unless ``token`` can be a zenoh password (one line, not empty)."""
+    if not token:
+        raise ValueError("token: must not be empty")
+    if "\n" in token or "\r" in token:
+        raise ValueError("token: must not contain line breaks")
 
 
 def zenoh_config(
@@ -19,6 +38,8 @@ def zenoh_config(
     listen: Sequence[str] = (),
     connect: Sequence[str] = (),
     multicast_scouting: bool = False,
+    token: str | None = None,
+    dictionary_file: str | None = None,
 ) -> zenoh.Config:
     """A zenoh config with explicit endpoints.
 
@@ -29,6 +50,11 @@ def zenoh_config(
         Endpoints such as ``tcp/127.0.0.1:7447``.
     multicast_scouting : bool
         Whether to discover peers by UDP multicast.
+    token : str, optional
+        Present ``AUTH_USER`` with this password to the sessions this one opens.
+    dictionary_file : str, optional
+        Path of a ``user:password`` file: sessions opened towards this one must present a
+        pair from it. :func:`open_session` writes one from the token.
     """
     if mode not in ("peer", "client"):
         raise ValueError(f"zenoh mode must be 'peer' or 'client', not '{mode}'")
@@ -39,4 +65,52 @@ def zenoh_config(
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
+    if token is not None:
+        check_token(token)
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(AUTH_USER))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(token))
+    if dictionary_file is not None:
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(dictionary_file))
     return conf
+
+
+def open_session(
+    mode: str = "peer",
+    listen: Sequence[str] = (),
+    connect: Sequence[str] = (),
+    multicast_scouting: bool = False,
+    token: str | None = None,
+) -> zenoh.Session:
+    """Open a zenoh session, authenticated by ``token`` when one is given.
+
+    Both ends get the dictionary, not only the server: a client peer also accepts
+    transports (zenoh peers listen on a random port by default), and those must present
+    the token too.
+
+    Parameters
+    ----------
+    mode, listen, connect, multicast_scouting
+        As for :func:`zenoh_config`.
+    token : str, optional
+        The deployment's shared token; None: no transport authentication.
+
+    Raises
+    ------
+    ValueError
+        A bad mode or token.
+    zenoh.ZError
+        zenoh could not open the session (a busy listen port, say).
+    """
+    if token is None:
+        return zenoh.open(zenoh_config(mode, listen, connect, multicast_scouting))
+    check_token(token)
+    fd, path = tempfile.mkstemp(prefix="catchsim-zenoh-", suffix=".txt")  # mode 0600
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(f"{AUTH_USER}:{token}\n")
+        # zenoh reads the dictionary while opening: the secret need not outlive this call
+        return zenoh.open(
+            zenoh_config(mode, listen, connect, multicast_scouting, token, dictionary_file=path)
+        )
+    finally:
+        os.unlink(path)

@@ -85,7 +85,11 @@ class ZenohWire:
         Endpoints of the server, e.g. ``["tcp/127.0.0.1:7447"]``.
     scene : str, optional
         Scene id; found by querying ``catchsim/*/cmd/info`` when omitted.
-    token, client_id : str, optional
+    token : str, optional
+        The server's token: the session authenticates with it (zenoh user/password, as
+        the server started with ``--token`` requires) and each query carries it in its
+        attachment, which the server checks as well.
+    client_id : str, optional
         Sent in each query's attachment.
     mode : {"peer", "client"}
     timeout : float, s
@@ -103,10 +107,10 @@ class ZenohWire:
     ) -> None:
         import zenoh
 
-        from catchsim_server.transports.zenoh_config import zenoh_config
+        from catchsim_server.transports.zenoh_config import open_session
 
         self._zenoh = zenoh
-        self.session = zenoh.open(zenoh_config(mode, listen, connect))
+        self.session = open_session(mode, listen, connect, token=token)
         self.timeout = timeout
         self.client_id = client_id or f"zenoh-{uuid.uuid4().hex[:8]}"
         self._attachment = _dumps({"token": token, "client": self.client_id})
@@ -130,7 +134,11 @@ class ZenohWire:
                     return json.loads(reply.ok.payload.to_bytes())["scene"]
                 raise RemoteError.from_body(_error_payload(reply))
             threading.Event().wait(0.25)
-        raise RemoteError("unavailable", "no catchsim server answered on zenoh")
+        raise RemoteError(
+            "unavailable",
+            "no catchsim server answered on zenoh (one started with --token admits only "
+            "sessions that present its token)",
+        )
 
     def call(
         self, command: str, request: dict[str, Any], timeout: float | None = None

@@ -1,0 +1,172 @@
+"""zenoh transport authentication: what a local session without the token can see and do.
+
+A real server started with ``--token``, an authorised client and "rogue" zenoh sessions on
+127.0.0.1 (multicast scouting off) that subscribe to the scene's state and tracker keys and
+declare a queryable on its command keys, as an eavesdropper or an impostor would. The same
+exercise against a server without a token documents what an open deployment exposes.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import pytest
+import zenoh
+
+from catchsim_client.client import Client
+from catchsim_client.embedded import EmbeddedServer, free_port
+from catchsim_client.wire import RemoteError, ZenohWire
+from catchsim_server.transports.zenoh_config import open_session, zenoh_config
+
+SCENE = "catch_6dof"
+TOKEN = "s3cret:with#odd chars"
+CALLS = 100
+
+
+@dataclass
+class Rogue:
+    """A zenoh session listening in on one scene's keys."""
+
+    session: zenoh.Session
+    states: int = 0
+    samples: int = 0
+    queries: list[str] = field(default_factory=list)
+    entities: list[object] = field(default_factory=list)
+
+    def listen(self) -> None:
+        prefix = f"catchsim/{SCENE}"
+
+        def on_state(_: zenoh.Sample) -> None:
+            self.states += 1
+
+        def on_sample(_: zenoh.Sample) -> None:
+            self.samples += 1
+
+        def on_query(query: zenoh.Query) -> None:
+            self.queries.append(str(query.key_expr))
+
+        s = self.session
+        self.entities = [
+            s.declare_subscriber(f"{prefix}/state", on_state),
+            s.declare_subscriber(f"{prefix}/tracker", on_sample),
+            s.declare_queryable(f"{prefix}/cmd/*", on_query),
+        ]
+
+    def close(self) -> None:
+        for entity in self.entities:
+            entity.undeclare()  # type: ignore[attr-defined]
+        self.session.close()
+
+
+def _rogue(endpoint: str, token: str | None = None) -> Rogue:
+    rogue = Rogue(zenoh.open(zenoh_config("peer", connect=[endpoint], token=token)))
+    rogue.listen()
+    return rogue
+
+
+def _drive(client: Client) -> tuple[list[int], int, int]:
+    """Step a throw ``CALLS`` times with state and tracker subscribed; return the step
+    numbers of the replies and the states and samples the client itself received."""
+    states: list[dict] = []
+    samples: list[dict] = []
+    got_state = threading.Event()
+
+    def on_state(state: dict) -> None:
+        states.append(state)
+        got_state.set()
+
+    unsubscribe = [
+        client.wire.subscribe("state", on_state),
+        client.wire.subscribe("tracker", samples.append),
+    ]
+    try:
+        client.reset(seed=8)
+        client.start()
+        client.call("throw")
+        steps = []
+        for _ in range(CALLS):
+            steps.append(client.step()["step"])
+            got_state.wait(0.005)  # let the subscriptions match before the throw is over
+        got_state.wait(5.0)
+    finally:
+        for u in unsubscribe:
+            u()
+        client.call("release_control")
+    return steps, len(states), len(samples)
+
+
+@pytest.fixture(scope="module")
+def guarded() -> Iterator[EmbeddedServer]:
+    with EmbeddedServer(SCENE, token=TOKEN) as s:
+        yield s
+
+
+def test_sessions_without_the_token_see_and_serve_nothing(guarded: EmbeddedServer) -> None:
+    rogues = [_rogue(guarded.zenoh_endpoint), _rogue(guarded.zenoh_endpoint, token="wrong")]
+    try:
+        with Client.zenoh([guarded.zenoh_endpoint], token=TOKEN, client_id="alice") as a:
+            steps, states, samples = _drive(a)
+        assert steps == list(range(steps[0], steps[0] + CALLS))  # every reply the server's
+        assert states > 0 and samples > 0  # there was traffic to see
+        for rogue in rogues:
+            assert list(rogue.session.info.peers_zid()) == []
+            assert (rogue.states, rogue.samples, rogue.queries) == (0, 0, [])
+    finally:
+        for rogue in rogues:
+            rogue.close()
+
+
+def test_an_open_deployment_shows_its_traffic_to_any_local_session() -> None:
+    with EmbeddedServer(SCENE) as open_server:
+        rogue = _rogue(open_server.zenoh_endpoint)
+        try:
+            with Client.zenoh([open_server.zenoh_endpoint], client_id="alice") as a:
+                steps, states, samples = _drive(a)
+            assert len(steps) == CALLS
+            assert rogue.states > 0 and rogue.samples > 0
+            assert any(key.endswith("/cmd/step") for key in rogue.queries)
+        finally:
+            rogue.close()
+
+
+def test_a_wire_without_the_token_cannot_reach_the_server(guarded: EmbeddedServer) -> None:
+    for token in (None, "wrong"):
+        with pytest.raises(RemoteError) as err:
+            ZenohWire([guarded.zenoh_endpoint], scene=SCENE, token=token, timeout=1.0).call(
+                "info", {}
+            )
+        assert err.value.code == "unavailable"
+
+
+def test_the_attachment_token_is_still_checked(guarded: EmbeddedServer) -> None:
+    session = open_session(connect=[guarded.zenoh_endpoint], token=TOKEN)
+    try:
+        for attachment in (None, json.dumps({"token": "wrong", "client": "mallory"})):
+            replies = list(
+                session.get(f"catchsim/{SCENE}/cmd/info", attachment=attachment, timeout=10)
+            )
+            assert len(replies) == 1 and replies[0].err is not None
+            body = json.loads(replies[0].err.payload.to_bytes())
+            assert body["error"]["code"] == "unauthenticated"
+    finally:
+        session.close()
+
+
+@pytest.mark.parametrize("token", ["", "two\nlines"])
+def test_a_token_zenoh_cannot_take_is_refused_at_start(token: str) -> None:
+    run = subprocess.run(
+        [sys.executable, "-m", "catchsim_server.cli", "--no-http", "--token", token]
+        + ["--listen", f"tcp/127.0.0.1:{free_port()}"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 2
+    assert "bad --token" in run.stderr
+    with pytest.raises(ValueError, match="token"):
+        ZenohWire([f"tcp/127.0.0.1:{free_port()}"], scene=SCENE, token=token)
