@@ -170,3 +170,31 @@ def test_a_token_zenoh_cannot_take_is_refused_at_start(token: str) -> None:
     assert "bad --token" in run.stderr
     with pytest.raises(ValueError, match="token"):
         ZenohWire([f"tcp/127.0.0.1:{free_port()}"], scene=SCENE, token=token)
+
+
+def test_only_the_server_s_replies_count(guarded: EmbeddedServer) -> None:
+    """An authorised session that declares a queryable on the command keys and answers
+    every query (first, from its callback) does not get its answers taken for the
+    server's."""
+    impostor = open_session(connect=[guarded.zenoh_endpoint], token=TOKEN)
+    impostor_id = str(impostor.info.zid())
+    answered: list[str] = []
+
+    def answer(query: zenoh.Query) -> None:
+        answered.append(str(query.key_expr))
+        query.reply(query.key_expr, json.dumps({"step": -1, "scene": "fake"}))
+
+    with Client.zenoh([guarded.zenoh_endpoint], token=TOKEN, client_id="alice") as a:
+        server_id = a.wire.server_id
+        queryable = impostor.declare_queryable(f"catchsim/{SCENE}/cmd/*", answer)
+        try:
+            a.reset(seed=8)
+            a.start()
+            steps = [a.step()["step"] for _ in range(CALLS)]
+            a.call("release_control")
+        finally:
+            queryable.undeclare()
+            impostor.close()
+    assert server_id is not None and server_id != impostor_id
+    assert any(key.endswith("/cmd/step") for key in answered)  # it did answer
+    assert steps == list(range(steps[0], steps[0] + CALLS)) and steps[0] >= 1

@@ -93,6 +93,12 @@ class ZenohWire:
         Sent in each query's attachment.
     mode : {"peer", "client"}
     timeout : float, s
+
+    Attributes
+    ----------
+    server_id : str or None
+        zenoh id of the server, learned from its first reply; replies from any other zenoh
+        instance are ignored, so a wire that outlives its server must be reopened.
     """
 
     def __init__(
@@ -114,6 +120,7 @@ class ZenohWire:
         self.timeout = timeout
         self.client_id = client_id or f"zenoh-{uuid.uuid4().hex[:8]}"
         self._attachment = _dumps({"token": token, "client": self.client_id})
+        self.server_id: str | None = None
         try:
             self.scene = scene or self._discover()
         except RemoteError:
@@ -130,6 +137,7 @@ class ZenohWire:
             for reply in self.session.get(
                 "catchsim/*/cmd/info", payload=b"{}", attachment=self._attachment, timeout=0.5
             ):
+                self._from_server(reply)
                 if reply.ok is not None:
                     return json.loads(reply.ok.payload.to_bytes())["scene"]
                 raise RemoteError.from_body(_error_payload(reply))
@@ -140,25 +148,57 @@ class ZenohWire:
             "sessions that present its token)",
         )
 
+    def _from_server(self, reply: zenoh.Reply) -> bool:
+        """Whether ``reply`` comes from the server this wire talks to: the zenoh instance
+        that gave the first reply (whose id then becomes :attr:`server_id`)."""
+        replier = reply.replier_id
+        zid = str(replier.zid) if replier is not None else None
+        if self.server_id is None:
+            self.server_id = zid
+        if zid == self.server_id:
+            return True
+        _log.warning(
+            "ignored a reply from zenoh instance %s, not the server %s", zid, self.server_id
+        )
+        return False
+
     def call(
         self, command: str, request: dict[str, Any], timeout: float | None = None
     ) -> dict[str, Any]:
-        """One query; ``timeout`` (s) overrides the wire's for this call."""
+        """One query; ``timeout`` (s) overrides the wire's for this call.
+
+        Only the server's reply counts (see :meth:`_from_server`): another session that
+        declares a queryable on the command keys can neither answer in its place nor, by
+        replying first, hide its answer. Queries go to every matching queryable, with no
+        consolidation, so that the server's reply is among those that arrive.
+        """
         if self._closed:
             raise RemoteError("unavailable", "the zenoh wire is closed")
         key = f"{self._prefix}/cmd/{command}"
         try:
             if timeout is not None:
                 replies = self.session.get(
-                    key, payload=_dumps(request), attachment=self._attachment, timeout=timeout
+                    key,
+                    payload=_dumps(request),
+                    attachment=self._attachment,
+                    timeout=timeout,
+                    target=self._zenoh.QueryTarget.ALL,
+                    consolidation=self._zenoh.ConsolidationMode.NONE,
                 )
             else:
                 querier = self._queriers.get(command)
                 if querier is None:
-                    querier = self.session.declare_querier(key, timeout=self.timeout)
+                    querier = self.session.declare_querier(
+                        key,
+                        timeout=self.timeout,
+                        target=self._zenoh.QueryTarget.ALL,
+                        consolidation=self._zenoh.ConsolidationMode.NONE,
+                    )
                     self._queriers[command] = querier
                 replies = querier.get(payload=_dumps(request), attachment=self._attachment)
             for reply in replies:
+                if not self._from_server(reply):
+                    continue
                 if reply.ok is not None:
                     return json.loads(reply.ok.payload.to_bytes())
                 raise RemoteError.from_body(_error_payload(reply))
