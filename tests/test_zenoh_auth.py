@@ -9,6 +9,7 @@ exercise against a server without a token documents what an open deployment expo
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -198,3 +199,41 @@ def test_only_the_server_s_replies_count(guarded: EmbeddedServer) -> None:
     assert server_id is not None and server_id != impostor_id
     assert any(key.endswith("/cmd/step") for key in answered)  # it did answer
     assert steps == list(range(steps[0], steps[0] + CALLS)) and steps[0] >= 1
+
+
+def test_the_password_file_is_gone_once_the_session_is_open(tmp_path) -> None:
+    """The session keeps enforcing the dictionary it read at open, with the file removed."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    script = (
+        "import os, sys\n"
+        "from catchsim_server.transports.zenoh_config import open_session\n"
+        f"s = open_session(listen=[{endpoint!r}], token={TOKEN!r})\n"
+        "s.declare_queryable('probe/left', lambda q: q.reply(q.key_expr, "
+        "repr(os.listdir(os.environ['TMPDIR']))))\n"
+        "print('open', flush=True)\n"
+        "sys.stdin.read()\n"
+        "s.close()\n"  # its callback's thread would keep the process alive
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "TMPDIR": str(tmp_path)},
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "open"
+        answers = {}
+        for name, token in (("with", TOKEN), ("without", None)):
+            session = open_session(connect=[endpoint], token=token)
+            try:
+                for _ in range(20):
+                    replies = list(session.get("probe/left", timeout=0.5))
+                    if replies or token is None:
+                        break
+                answers[name] = [r.ok.payload.to_string() for r in replies if r.ok is not None]
+            finally:
+                session.close()
+        assert answers == {"with": ["[]"], "without": []}
+    finally:
+        proc.communicate("", timeout=30)
