@@ -237,3 +237,14 @@ def test_the_password_file_is_gone_once_the_session_is_open(tmp_path) -> None:
         assert answers == {"with": ["[]"], "without": []}
     finally:
         proc.communicate("", timeout=30)
+
+
+def test_a_peer_given_no_listen_endpoint_listens_on_loopback_only() -> None:
+    """zenoh's default peer listener is every interface; catchsim's sessions stay local,
+    (the suite's clients, which name none, reach their servers through it)."""
+    from catchsim_server.transports.zenoh_config import zenoh_config
+
+    assert json.loads(zenoh_config("peer").get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]
+    assert json.loads(
+        zenoh_config("peer", listen=["tcp/127.0.0.1:7000"]).get_json("listen/endpoints")
+    ) == ["tcp/127.0.0.1:7000"]

@@ -47,7 +47,8 @@ def zenoh_config(
     ----------
     mode : {"peer", "client"}
     listen, connect : sequence of str
-        Endpoints such as ``tcp/127.0.0.1:7447``.
+        Endpoints such as ``tcp/127.0.0.1:7447``; a peer given no listen endpoint listens on
+        a free loopback port only (zenoh's own default is every interface).
     multicast_scouting : bool
         Whether to discover peers by UDP multicast.
     token : str, optional
@@ -60,8 +61,11 @@ def zenoh_config(
         raise ValueError(f"zenoh mode must be 'peer' or 'client', not '{mode}'")
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
+    # zenoh's default peer listener is tcp/[::]:0, every interface: keep a session that was
+    # given no listen endpoint on loopback, as every catchsim endpoint is unless told otherwise
+    listen = list(listen) or (["tcp/127.0.0.1:0"] if mode == "peer" else [])
     if listen:
-        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
