@@ -23,7 +23,6 @@ Writes ``trials.csv``, ``success.{csv,md}`` (n, catches, rate, 95 % Wilson inter
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -48,7 +47,7 @@ from catchsim_client.experiments.study_config import (
     config_from_args,
     write_config,
 )
-from catchsim_client.experiments.tables import write_table
+from catchsim_client.experiments.tables import write_table, write_trials
 
 if TYPE_CHECKING:
     from catchsim_client.control.strategies import Strategy
@@ -237,15 +236,6 @@ def trial_rows(runs: dict[str, ServerRun]) -> list[dict[str, Any]]:
                     }
                 )
     return rows
-
-
-def write_trials(rows: list[dict[str, Any]], path: Path) -> Path:
-    """``trials.csv`` with full float precision."""
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, list(rows[0]), lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
 
 
 def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -468,7 +458,7 @@ def run(args: argparse.Namespace) -> int:
                 server.stop()
 
     rows = trial_rows(runs)
-    write_trials(rows, out / "trials.csv")
+    write_trials(out, rows)
     table = success_rows(rows)
     title = f"6-DOF catching over the server, {n} throws per method, seeds {seeds[0]}.."
     success_md = write_table(table, out, "success", title)

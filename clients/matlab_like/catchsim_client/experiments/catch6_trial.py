@@ -34,6 +34,7 @@ from catchsim_client.experiments.server_trial import (
     SampleBook,
     TrialLog,
     record_events,
+    record_perception,
     start_throw,
 )
 
@@ -248,12 +249,7 @@ def run_catch6_trial(
     log.compute_s, log.wire_s = float(np.sum(client_s)), float(np.sum(wire_s))
     if ik_calls is not None:
         log.ik_call_s = np.array(ik_calls[first_call:])
-    flight = book.observations(t, truth)
-    log.ball, log.ball_t = flight.flight, flight.flight_t
-    log.missing = book.missing()
-    found = book.detector.found()
-    if found is not None:
-        log.detected_release, log.detected_at = found
+    record_perception(log, book, t, truth)
     return log
 
 

@@ -22,7 +22,6 @@ scene file ``catch_3r_snr40.yaml`` to ``--out``.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import time
 from pathlib import Path
@@ -46,7 +45,7 @@ from catchsim_client.experiments.study_config import (
     throw_distribution,
     write_config,
 )
-from catchsim_client.experiments.tables import write_table
+from catchsim_client.experiments.tables import write_table, write_trials
 
 if TYPE_CHECKING:
     from catchsim_client.control.strategies import Strategy
@@ -234,15 +233,6 @@ def trial_rows(
     return rows
 
 
-def write_trials(rows: list[dict[str, Any]], path: Path) -> Path:
-    """``trials.csv`` with full float precision (``repr``)."""
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, list(rows[0]), lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
-
-
 def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per method: trials, catches, rate and its 95 % Wilson interval, on the server and in
     the kinematic simulation."""
@@ -349,7 +339,7 @@ def run(args: argparse.Namespace) -> int:
     kinematic = kinematic_success(seeds, dist, cfg, methods)
 
     rows = trial_rows(logs, kinematic)
-    write_trials(rows, out / "trials.csv")
+    write_trials(out, rows)
     table = success_rows(rows)
     title = f"Catching success over the server, {n} throws per method, seeds {seeds[0]}.."
     success_md = write_table(table, out, "success", title)

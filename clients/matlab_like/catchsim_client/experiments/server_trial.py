@@ -366,13 +366,19 @@ def run_server_trial(
         if record_events(log, reply["events"], t_start):
             break
     log.t, log.q, log.qdot = np.array(times), np.array(qs), np.array(qdots)
+    record_perception(log, book, t, truth)
+    return log
+
+
+def record_perception(log: TrialLog, book: SampleBook, t: float, truth: Parabola) -> None:
+    """Put what the tracker delivered by throw time ``t`` (s) into ``log``: the flight
+    samples, the count of missing ones, and when the release was detected."""
     flight = book.observations(t, truth)
     log.ball, log.ball_t = flight.flight, flight.flight_t
     log.missing = book.missing()
     found = book.detector.found()
     if found is not None:
         log.detected_release, log.detected_at = found
-    return log
 
 
 def record_events(log: TrialLog, events: Sequence[dict[str, Any]], t_start: float) -> bool:
