@@ -38,7 +38,7 @@ from tqdm import tqdm
 
 from catchsim_client.experiments.cache import cached_dataset, cached_training
 from catchsim_client.experiments.catch6_trial import Catch6Log
-from catchsim_client.experiments.figures import save_figure
+from catchsim_client.experiments.figures import legend_outside, save_figure, trial_counts
 from catchsim_client.experiments.kinematic_trials import FNNRelease
 from catchsim_client.experiments.stats import wilson_interval
 from catchsim_client.experiments.study_config import (
@@ -405,9 +405,9 @@ def plot_success(table: list[dict[str, Any]], path: Path) -> Path:
         high = np.array([rows[m]["ci95_high"] if m in rows else np.nan for m in methods])
         ax.bar(x, y, width, yerr=[y - low, high - y], capsize=3, label=perception)
     ax.set_xticks(np.arange(len(methods)), methods)
-    ax.set(ylabel="catch success", ylim=(0, 1.02))
+    ax.set(ylabel="catch success", ylim=(0, 1.05))
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
+    legend_outside(ax, f"throws per bar: {trial_counts(table)}")
     return save_figure(fig, path)
 
 
