@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -189,6 +190,12 @@ def test_only_the_server_s_replies_count(guarded: EmbeddedServer) -> None:
         server_id = a.wire.server_id
         queryable = impostor.declare_queryable(f"catchsim/{SCENE}/cmd/*", answer)
         try:
+            # the declaration reaches the client's session asynchronously: call until the
+            # impostor is seen answering, so the steps below are all contested
+            deadline = time.monotonic() + 10.0
+            while not answered and time.monotonic() < deadline:
+                a.call("get_lease")
+            assert answered, "the impostor's queryable never reached the client"
             a.reset(seed=8)
             a.start()
             steps = [a.step()["step"] for _ in range(CALLS)]
