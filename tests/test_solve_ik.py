@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_world_ik import forward, reachable_targets  # the same reachable-by-construction targets
 
 from catchsim_client.client import Client
 from catchsim_server.scene import load_scene
@@ -16,23 +17,6 @@ def kinematics() -> World:
     w = World(load_scene("catch_6dof"))
     yield w
     w.close()
-
-
-def forward(world: World, q) -> np.ndarray:
-    world.reset_joints(np.asarray(q, dtype=float))
-    return world.catch_point()
-
-
-def reachable_targets(world: World, n: int, seed: int) -> np.ndarray:
-    """Catch-zone centres of random in-limit postures in front of the arm, shape (n, 3)."""
-    rng = np.random.default_rng(seed)
-    lim = world.limits
-    out = []
-    while len(out) < n:
-        p = forward(world, rng.uniform(lim.lower, lim.upper))
-        if p[0] > 0.1 and p[2] > 0.3:
-            out.append(p)
-    return np.array(out)
 
 
 @pytest.fixture

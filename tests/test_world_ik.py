@@ -18,9 +18,9 @@ def world() -> World:
     w.close()
 
 
-def forward(world: World, q: np.ndarray) -> np.ndarray:
-    """Catch-zone centre at posture ``q`` (leaves the robot at ``q``)."""
-    world.reset_joints(q)
+def forward(world: World, q) -> np.ndarray:
+    """Catch-zone centre at posture ``q`` (rad, any sequence; leaves the robot at ``q``)."""
+    world.reset_joints(np.asarray(q, dtype=float))
     return world.catch_point()
 
 
