@@ -178,7 +178,12 @@ def test_only_the_server_s_replies_count(guarded: EmbeddedServer) -> None:
     """An authorised session that declares a queryable on the command keys and answers
     every query (first, from its callback) does not get its answers taken for the
     server's."""
-    impostor = open_session(connect=[guarded.zenoh_endpoint], token=TOKEN)
+    # zenoh peers do not relay for each other: the client connects to the impostor too, so
+    # the impostor's answers reach it whatever peer discovery does
+    impostor_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    impostor = open_session(
+        listen=[impostor_endpoint], connect=[guarded.zenoh_endpoint], token=TOKEN
+    )
     impostor_id = str(impostor.info.zid())
     answered: list[str] = []
 
@@ -186,7 +191,9 @@ def test_only_the_server_s_replies_count(guarded: EmbeddedServer) -> None:
         answered.append(str(query.key_expr))
         query.reply(query.key_expr, json.dumps({"step": -1, "scene": "fake"}))
 
-    with Client.zenoh([guarded.zenoh_endpoint], token=TOKEN, client_id="alice") as a:
+    with Client.zenoh(
+        [guarded.zenoh_endpoint, impostor_endpoint], token=TOKEN, client_id="alice"
+    ) as a:
         server_id = a.wire.server_id
         queryable = impostor.declare_queryable(f"catchsim/{SCENE}/cmd/*", answer)
         try:
