@@ -178,6 +178,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.no_http and args.no_zenoh:
         return _fail("--no-http and --no-zenoh leave nothing to serve")
+    if args.token and args.connect and not args.no_zenoh:
+        # usrpwd vouches for the session that opens a transport, not the one it opens it to
+        return _fail(
+            "--connect with a token: zenoh authenticates the peers that connect to the "
+            "server, not those it connects to, so its access rules would serve none of "
+            "them; have clients connect to its --listen endpoint"
+        )
     try:
         scene = load_scene(args.scene)
     except SceneError as exc:
@@ -210,12 +217,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.no_zenoh:
         import zenoh
 
+        from catchsim_server.transports.zenoh import key_prefix
+        from catchsim_server.transports.zenoh_acl import server_access_control
         from catchsim_server.transports.zenoh_config import DEFAULT_LISTEN, open_session
 
         listen = args.listen or [DEFAULT_LISTEN]
+        rules = server_access_control(key_prefix(scene.id)) if args.token else None
         try:
             session = open_session(
-                args.mode, listen, args.connect, args.multicast_scouting, token=args.token
+                args.mode,
+                listen,
+                args.connect,
+                args.multicast_scouting,
+                token=args.token,
+                access_control=rules,
             )
         except ValueError as exc:
             service.close()

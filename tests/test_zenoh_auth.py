@@ -14,7 +14,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import pytest
@@ -262,3 +262,64 @@ def test_a_peer_given_no_listen_endpoint_listens_on_loopback_only() -> None:
     assert json.loads(
         zenoh_config("peer", listen=["tcp/127.0.0.1:7000"]).get_json("listen/endpoints")
     ) == ["tcp/127.0.0.1:7000"]
+
+
+def test_access_rules_keep_authorised_sessions_to_the_scene_s_key_space(
+    guarded: EmbeddedServer,
+) -> None:
+    """Authenticated sessions reach the server only on its own key space: queries that
+    reach beyond its commands get no reply (without the rules its queryable, which
+    intersects them, would answer each with an error), and a subscriber on ``catchsim/**``
+    gets no state while one on the scene's state key does."""
+    prefix = f"catchsim/{SCENE}"
+    attachment = json.dumps({"token": TOKEN, "client": "bob"})
+    prober = open_session(connect=[guarded.zenoh_endpoint], token=TOKEN)
+    wide = open_session(connect=[guarded.zenoh_endpoint], token=TOKEN)
+    narrow = open_session(connect=[guarded.zenoh_endpoint], token=TOKEN)
+    received = {"wide": 0, "narrow": 0}
+
+    def counter(name: str) -> Callable[[zenoh.Sample], None]:
+        def count(_: zenoh.Sample) -> None:
+            received[name] += 1
+
+        return count
+
+    subscribers = [
+        wide.declare_subscriber("catchsim/**", counter("wide")),
+        narrow.declare_subscriber(f"{prefix}/state", counter("narrow")),
+    ]
+    try:
+
+        def replies(key: str) -> int:
+            return len(list(prober.get(key, attachment=attachment, timeout=2.0)))
+
+        assert replies(f"{prefix}/cmd/info") == 1  # the session does reach the server
+        assert replies("catchsim/*/cmd/info") == 1  # and scene discovery works
+        for key in ("**", "catchsim/**", "catchsim/*/cmd/*"):
+            assert replies(key) == 0, key
+        with Client.zenoh([guarded.zenoh_endpoint], token=TOKEN, client_id="alice") as a:
+            a.reset(seed=8)
+            a.start()
+            deadline = time.monotonic() + 10.0
+            while received["narrow"] < 20 and time.monotonic() < deadline:
+                a.step()
+            a.call("release_control")
+        assert received["narrow"] >= 20
+        assert received["wide"] == 0
+    finally:
+        for sub in subscribers:
+            sub.undeclare()
+        for session in (prober, wide, narrow):
+            session.close()
+
+
+def test_a_token_server_refuses_to_connect_out() -> None:
+    run = subprocess.run(
+        [sys.executable, "-m", "catchsim_server.cli", "--no-http", "--token", TOKEN]
+        + ["--connect", f"tcp/127.0.0.1:{free_port()}"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 2
+    assert "--connect with a token" in run.stderr and len(run.stderr.splitlines()) == 1

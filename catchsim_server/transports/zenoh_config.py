@@ -9,6 +9,7 @@ password: a session without them cannot open a transport with the server's, so i
 sees the server's publications and queries nor reaches its queryable. zenoh reads the
 ``user:password`` dictionary from a file when the session opens; :func:`open_session`
 writes it to a private temporary file (mode 0600) and removes it once the session is open.
+A server's session also takes access control rules (:mod:`.zenoh_acl`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import json
 import os
 import tempfile
 from collections.abc import Sequence
+from typing import Any
 
 import zenoh
 
@@ -40,6 +42,7 @@ def zenoh_config(
     multicast_scouting: bool = False,
     token: str | None = None,
     dictionary_file: str | None = None,
+    access_control: dict[str, Any] | None = None,
 ) -> zenoh.Config:
     """A zenoh config with explicit endpoints.
 
@@ -56,6 +59,10 @@ def zenoh_config(
     dictionary_file : str, optional
         Path of a ``user:password`` file: sessions opened towards this one must present a
         pair from it. :func:`open_session` writes one from the token.
+    access_control : dict, optional
+        zenoh ``access_control`` rules. The session then opens no transport by gossip
+        (autoconnect off): such transports would carry no authenticated user, and the
+        rules would let nothing through them.
     """
     if mode not in ("peer", "client"):
         raise ValueError(f"zenoh mode must be 'peer' or 'client', not '{mode}'")
@@ -75,6 +82,9 @@ def zenoh_config(
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(token))
     if dictionary_file is not None:
         conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(dictionary_file))
+    if access_control is not None:
+        conf.insert_json5("access_control", json.dumps(access_control))
+        conf.insert_json5("scouting/gossip/autoconnect", json.dumps([]))
     return conf
 
 
@@ -84,6 +94,7 @@ def open_session(
     connect: Sequence[str] = (),
     multicast_scouting: bool = False,
     token: str | None = None,
+    access_control: dict[str, Any] | None = None,
 ) -> zenoh.Session:
     """Open a zenoh session, authenticated by ``token`` when one is given.
 
@@ -97,6 +108,8 @@ def open_session(
         As for :func:`zenoh_config`.
     token : str, optional
         The deployment's shared token; None: no transport authentication.
+    access_control : dict, optional
+        zenoh ``access_control`` rules (needs a token: the rules admit its user).
 
     Raises
     ------
@@ -106,6 +119,8 @@ def open_session(
         zenoh could not open the session (a busy listen port, say).
     """
     if token is None:
+        if access_control is not None:
+            raise ValueError("token: access control rules admit the token's user; give one")
         return zenoh.open(zenoh_config(mode, listen, connect, multicast_scouting))
     check_token(token)
     fd, path = tempfile.mkstemp(prefix="catchsim-zenoh-", suffix=".txt")  # mode 0600
@@ -114,7 +129,7 @@ def open_session(
             f.write(f"{AUTH_USER}:{token}\n")
         # zenoh reads the dictionary while opening: the secret need not outlive this call
         return zenoh.open(
-            zenoh_config(mode, listen, connect, multicast_scouting, token, dictionary_file=path)
+            zenoh_config(mode, listen, connect, multicast_scouting, token, path, access_control)
         )
     finally:
         os.unlink(path)
