@@ -4,8 +4,9 @@
 
 Prints one line starting with ``catchsim-server ready`` when both transports serve, and
 exits non-zero with a one-line message on a bad scene or a busy port. The token may also
-come from the environment variable ``CATCHSIM_TOKEN``; serving beyond loopback without one
-prints a one-line warning to stderr.
+come from the environment variable ``CATCHSIM_TOKEN``. Serving beyond loopback (an HTTP
+address or a zenoh listen endpoint that is not 127.0.0.1, ::1 or localhost) without one is
+refused unless ``--allow-unauthenticated`` says so, which then prints a one-line warning.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ if TYPE_CHECKING:
     from catchsim_server.service_loop import ServiceLoop
 
 TOKEN_ENV = "CATCHSIM_TOKEN"
+ALLOW_OPEN = "--allow-unauthenticated"
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -79,6 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=os.environ.get(TOKEN_ENV),
         help=f"shared token every call must present; zenoh sessions must also authenticate "
         f"with it (user 'catchsim', the token as password) (default: ${TOKEN_ENV})",
+    )
+    p.add_argument(
+        ALLOW_OPEN,
+        action="store_true",
+        help="serve beyond loopback without a token (refused otherwise): anyone who reaches "
+        "the server can then read and drive it",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of throws and noise")
     p.add_argument(
@@ -185,6 +193,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             "server, not those it connects to, so its access rules would serve none of "
             "them; have clients connect to its --listen endpoint"
         )
+    # the default listen endpoint is loopback, so only explicit ones can expose the server
+    exposed = _exposed(args, args.listen or [])
+    if exposed and not args.token and not args.allow_unauthenticated:
+        return _fail(
+            f"refusing to serve {', '.join(exposed)} beyond loopback without a token: set "
+            f"--token (or {TOKEN_ENV}), or pass {ALLOW_OPEN} to let anyone who reaches it in"
+        )
     try:
         scene = load_scene(args.scene)
     except SceneError as exc:
@@ -240,12 +255,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(f"cannot open zenoh on {', '.join(listen)}: {exc}")
         zenoh_desc = ",".join(listen)
 
-    # the default listen endpoint is loopback, so only explicit ones can expose the server
-    exposed = _exposed(args, args.listen or [])
     if exposed and not args.token:
         print(
             f"catchsim-server: warning: serving {', '.join(exposed)} beyond loopback with no "
-            f"token: anyone who reaches it can drive the simulation (set --token or {TOKEN_ENV})",
+            f"token ({ALLOW_OPEN}): anyone who reaches it can drive the simulation",
             file=sys.stderr,
             flush=True,
         )

@@ -1,6 +1,8 @@
 # catchsim scene server: headless PyBullet over zenoh and HTTP.
 # Build from the repository root:  docker build -f docker/server.Dockerfile -t catchsim-server .
 # Run:  docker run -e CATCHSIM_TOKEN=... -p 127.0.0.1:8000:8000 -p 127.0.0.1:7447:7447 catchsim-server
+# Open: docker run -p 127.0.0.1:8000:8000 -p 127.0.0.1:7447:7447 catchsim-server \
+#         --allow-unauthenticated --scene catch_6dof
 # The base is pinned to a patch release; pin its digest too (python:3.11.13-slim-bookworm@sha256:...)
 # where a registry can be reached to resolve it.
 FROM python:3.11.13-slim-bookworm
@@ -20,7 +22,8 @@ EXPOSE ${CATCHSIM_ZENOH_PORT} ${CATCHSIM_HTTP_PORT}
 # Inside a container the server must listen beyond loopback to be reachable from other
 # containers and published ports; that is the one place catchsim binds 0.0.0.0. The ports
 # come from the environment so the health check below probes the one the server serves.
-# Set CATCHSIM_TOKEN: without it the server warns that anyone reaching it can drive it.
+# Set CATCHSIM_TOKEN: without it the server refuses to start (it would serve anyone who
+# reaches it), unless the command says --allow-unauthenticated (docker/compose.open.yaml).
 ENTRYPOINT ["/bin/sh", "-c", "exec catchsim-server --http \"0.0.0.0:${CATCHSIM_HTTP_PORT}\" --listen \"tcp/0.0.0.0:${CATCHSIM_ZENOH_PORT}\" \"$@\"", "catchsim-server"]
 CMD ["--scene", "catch_6dof"]
 # /health needs no token; the probe reads the port the server was started on.

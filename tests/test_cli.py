@@ -157,9 +157,12 @@ def test_server_stops_on_a_signal(transports: str, sig: signal.Signals) -> None:
         proc.wait()
 
 
-def _stderr_of_a_ready_server(*args: str) -> str:
-    """Start the server, wait for its ready line, stop it and return what it wrote to stderr."""
+def _stderr_of_a_ready_server(*args: str, token_env: str | None = None) -> str:
+    """Start the server, wait for its ready line, stop it and return what it wrote to stderr
+    (``token_env``: the value of CATCHSIM_TOKEN, unset if None)."""
     env = {k: v for k, v in os.environ.items() if k != "CATCHSIM_TOKEN"}
+    if token_env is not None:
+        env["CATCHSIM_TOKEN"] = token_env
     proc = subprocess.Popen(
         [*CLI, "--camera", "off", *args],
         stdout=subprocess.PIPE,
@@ -168,6 +171,7 @@ def _stderr_of_a_ready_server(*args: str) -> str:
         env=env,
     )
     try:
+        assert proc.stdout is not None and proc.stderr is not None
         while not (line := proc.stdout.readline()).startswith("catchsim-server ready"):
             assert line, f"server exited before it was ready: {proc.stderr.read()}"
         proc.send_signal(signal.SIGTERM)
@@ -178,25 +182,64 @@ def _stderr_of_a_ready_server(*args: str) -> str:
         proc.wait()
 
 
+def _exposing(where: str, port: int) -> list[str]:
+    return {
+        "http": ["--no-zenoh", "--http", f"0.0.0.0:{port}"],
+        "zenoh": ["--no-http", "--listen", f"tcp/0.0.0.0:{port}"],
+        "both": ["--http", f"0.0.0.0:{port}", "--listen", f"tcp/0.0.0.0:{free_port()}"],
+        "loopback": ["--http", f"127.0.0.1:{port}", "--listen", f"tcp/127.0.0.1:{free_port()}"],
+    }[where]
+
+
 @pytest.mark.parametrize(
-    ("where", "token", "warned"),
+    ("where", "named"),
     [
-        ("http", None, "http 0.0.0.0:"),
-        ("zenoh", None, "zenoh tcp/0.0.0.0:"),
-        ("zenoh", "secret", None),
+        ("http", ["http 0.0.0.0:"]),
+        ("zenoh", ["zenoh tcp/0.0.0.0:"]),
+        ("both", ["http 0.0.0.0:", "zenoh tcp/0.0.0.0:"]),
+    ],
+)
+def test_serving_beyond_loopback_without_a_token_is_refused(where: str, named: list[str]) -> None:
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if k != "CATCHSIM_TOKEN"}
+    done = subprocess.run(
+        [*CLI, "--camera", "off", *_exposing(where, port)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
+    assert done.returncode == 2
+    assert "ready" not in done.stdout
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith("catchsim-server: refusing to serve")
+    assert "--allow-unauthenticated" in lines[0] and "--token" in lines[0]
+    for address in named:
+        assert address in lines[0]
+    with socket.socket() as probe:  # nothing was left listening
+        assert probe.connect_ex(("127.0.0.1", port)) != 0
+
+
+@pytest.mark.parametrize(
+    ("where", "how", "warned"),
+    [
+        ("http", "allow", "http 0.0.0.0:"),
+        ("zenoh", "allow", "zenoh tcp/0.0.0.0:"),
+        ("zenoh", "token", None),
+        ("both", "token env", None),
         ("loopback", None, None),
     ],
 )
-def test_serving_beyond_loopback_without_a_token_warns(
-    where: str, token: str | None, warned: str | None
+def test_serving_beyond_loopback_needs_a_token_or_the_explicit_flag(
+    where: str, how: str | None, warned: str | None
 ) -> None:
-    port = free_port()
-    args = {
-        "http": ["--no-zenoh", "--http", f"0.0.0.0:{port}"],
-        "zenoh": ["--no-http", "--listen", f"tcp/0.0.0.0:{port}"],
-        "loopback": ["--http", f"127.0.0.1:{port}", "--listen", f"tcp/127.0.0.1:{free_port()}"],
-    }[where]
-    stderr = _stderr_of_a_ready_server(*args, *(["--token", token] if token else []))
+    args = _exposing(where, free_port())
+    if how == "allow":
+        args.append("--allow-unauthenticated")
+    elif how == "token":
+        args += ["--token", "secret"]
+    stderr = _stderr_of_a_ready_server(*args, token_env="secret" if how == "token env" else None)
     warnings = [line for line in stderr.splitlines() if "warning" in line]
     if warned is None:
         assert warnings == []

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 import yaml
@@ -19,8 +22,8 @@ def _dockerfile(name: str) -> str:
     return (ROOT / "docker" / name).read_text()
 
 
-def _compose() -> dict:
-    return yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
+def _compose(name: str = "compose.yaml") -> dict:
+    return yaml.safe_load((ROOT / "docker" / name).read_text())
 
 
 def _env_defaults(dockerfile: str) -> dict[str, str]:
@@ -161,3 +164,50 @@ def test_readme_quick_start_is_two_commands_that_ci_runs() -> None:
     ci = (ROOT / ".ci" / "run").read_text()
     test_command = shlex.split(commands[1].split("#")[0])
     assert " ".join(test_command) in ci
+
+
+def _compose_server_argv(name: str) -> list[str]:
+    server = _compose(name)["services"]["server"]
+    environment = {**_env_defaults(_dockerfile("server.Dockerfile")), **server["environment"]}
+    return _server_argv(environment, server["command"])
+
+
+def test_the_server_container_does_not_start_without_the_token() -> None:
+    """compose.yaml's server command, run by the real server with no CATCHSIM_TOKEN (as a
+    container started without it would be), is refused before it binds 0.0.0.0."""
+    argv = _compose_server_argv("compose.yaml")
+    assert "--allow-unauthenticated" not in argv
+    env = {k: v for k, v in os.environ.items() if k != TOKEN_ENV}
+    done = subprocess.run(
+        [sys.executable, "-m", "catchsim_server.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
+    assert done.returncode == 2 and "ready" not in done.stdout
+    assert "refusing to serve" in done.stderr and "--allow-unauthenticated" in done.stderr
+
+
+def test_the_open_compose_variant_says_so_explicitly() -> None:
+    open_compose = _compose("compose.open.yaml")
+    services = open_compose["services"]
+    assert set(services) == {"server", "tests"}
+    assert TOKEN_ENV not in services["server"]["environment"]
+    assert "CATCHSIM_SERVER_TOKEN" not in services["tests"]["environment"]
+    assert sorted(services["server"]["ports"]) == ["127.0.0.1:7447:7447", "127.0.0.1:8000:8000"]
+    for svc in services.values():
+        context = (ROOT / "docker" / svc["build"]["context"]).resolve()
+        assert context == ROOT
+        assert (context / svc["build"]["dockerfile"]).is_file()
+    args = build_parser().parse_args(_compose_server_argv("compose.open.yaml"))
+    assert args.allow_unauthenticated and args.http[0] == "0.0.0.0"
+    # the same run as compose.yaml but for the token
+    tokened = _compose()["services"]
+    assert services["tests"]["environment"] == {
+        k: v for k, v in tokened["tests"]["environment"].items() if k != "CATCHSIM_SERVER_TOKEN"
+    }
+    assert services["server"]["command"] == [
+        "--allow-unauthenticated",
+        *tokened["server"]["command"],
+    ]
