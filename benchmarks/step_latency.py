@@ -13,20 +13,25 @@ Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1
   beside the headline figures;
 * the in-process step again with a round trip's idling before each call, for context:
   the server's thread waits that long between steps and finds its caches cold;
+* the zenoh step to a server started with ``--token`` (sessions authenticate with zenoh's
+  usrpwd, its access rules are on, each query carries the token), in rounds interleaved
+  with the same step to the server without a token, after the headline rounds;
 * raw echoes, each returning a payload the size of a step reply: a zenoh queryable
   replying from its callback (the plain way), one served the server's way (a channel
   pulled by one thread that busy-polls after each query), and an async FastAPI route.
 
 Targets: zenoh step <= 1.3 x (raw zenoh queryable echo + in-process step), with the same
 ratio against the polled echo printed as a tighter floor; HTTP step <= 1.3 x (FastAPI echo
-+ in-process step); sim seconds per wall second over zenoh >= 25, the median of
-``--windows`` runs of ``--steps`` consecutive steps (all of them printed).
++ in-process step); zenoh step with ``--token`` <= 1.2 x the same without; sim seconds per
+wall second over zenoh >= 25, the median of ``--windows`` runs of ``--steps`` consecutive
+steps (all of them printed).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -35,6 +40,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import httpx
+from machine import cpu_name
 
 from catchsim_client.embedded import EmbeddedServer, free_port
 from catchsim_client.wire import ZenohWire
@@ -46,6 +52,7 @@ from catchsim_server.service import Service
 HERE = Path(__file__).resolve().parent
 IDLE_GAP = 4e-4
 """s of idling before each call of the context row: about one zenoh round trip."""
+TOKEN = "benchmark-token"
 
 
 def timed(fn, n: int, warmup: int = 200, gap: float = 0.0) -> list[float]:
@@ -106,6 +113,7 @@ def main() -> None:
     hecho = start_echo("http", f"127.0.0.1:{hport}")
     srv = EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]).start()
     lazy = EmbeddedServer("catch_6dof", extra_args=["--camera", "off", "--busy-poll", "0"])
+    guarded = EmbeddedServer("catch_6dof", token=TOKEN, extra_args=["--camera", "off"])
     times: dict[str, list[float]] = {}
 
     def rounds(figures: dict[str, Callable[[], object]], idle: bool) -> None:
@@ -171,9 +179,21 @@ def main() -> None:
             for _ in range(args.steps):
                 z.call("step", {"n": 1})
             realtime.append(args.steps * 0.01 / (time.perf_counter() - wall))
-        for closable in (z, h):
+        # the token's cost: a second server, so after the headline rounds, beside the first
+        guarded.start()
+        zg = ZenohWire([guarded.zenoh_endpoint], client_id="bench", token=TOKEN)
+        zg.call("start", {})
+        rounds(
+            {
+                "zstep_open": lambda: z.call("step", {"n": 1}),
+                "zstep_token": lambda: zg.call("step", {"n": 1}),
+            },
+            idle=False,
+        )
+        for closable in (z, h, zg):
             closable.close()
         srv.stop()
+        guarded.stop()
         lazy.start()
         z0 = ZenohWire([lazy.zenoh_endpoint], client_id="bench")
         h0 = http_client(lazy)
@@ -196,6 +216,7 @@ def main() -> None:
         pecho.terminate()
         hecho.terminate()
         srv.stop()
+        guarded.stop()
         lazy.stop()
         local.close()
 
@@ -218,6 +239,13 @@ def main() -> None:
         ("HTTP step round trip", f"{med['hstep']:.0f} us", ""),
         ("  zenoh step, server with --busy-poll 0", f"{med['zstep0']:.0f} us", "context"),
         ("  HTTP step, server with --busy-poll 0", f"{med['hstep0']:.0f} us", "context"),
+        ("zenoh step, server without a token (token rounds)", f"{med['zstep_open']:.0f} us", ""),
+        ("zenoh step, server with --token", f"{med['zstep_token']:.0f} us", ""),
+        (
+            "zenoh step with / without --token",
+            f"{med['zstep_token'] / med['zstep_open']:.2f} x",
+            "<= 1.2 x",
+        ),
         ("zenoh step / (callback echo + in-process)", f"{z_ratio:.2f} x", "<= 1.3 x"),
         ("zenoh step / (polled echo + in-process)", f"{p_ratio:.2f} x", "tighter floor"),
         ("HTTP step / (FastAPI echo + in-process)", f"{h_ratio:.2f} x", "<= 1.3 x"),
@@ -233,6 +261,7 @@ def main() -> None:
         ),
     ]
     width = max(len(r[0]) for r in rows)
+    print(f"CPU: {cpu_name()}, load average {os.getloadavg()[0]:.1f}")
     print(f"| {'figure':<{width}} | measured | target |")
     print(f"|{'-' * (width + 2)}|----------|--------|")
     for name, value, target in rows:
