@@ -4,6 +4,7 @@ over the real server (zenoh, ideal tracker), and the quick study end to end."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from catchsim_client.control.catch6 import (
     path_samples,
     time_needed,
 )
+from catchsim_client.control.strategies import DelayedOracle, Observations
 from catchsim_client.predictors.parabola import Parabola
 
 SHOULDER = np.array([0.0, 0.0, 0.867])
@@ -173,7 +175,11 @@ def test_a_throw_through_the_reach_is_caught_over_zenoh_with_the_ideal_tracker()
     from catchsim_client.control.strategies import ClassicalStrategy
     from catchsim_client.embedded import EmbeddedServer
     from catchsim_client.experiments.catch6 import idle_steps
-    from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
+    from catchsim_client.experiments.catch6_trial import (
+        reachable_samples,
+        run_catch6_trial,
+        server_reach,
+    )
     from catchsim_client.experiments.server_trial import ReleaseDetector
     from catchsim_server.scene import load_scene
 
@@ -199,6 +205,10 @@ def test_a_throw_through_the_reach_is_caught_over_zenoh_with_the_ideal_tracker()
             ReleaseDetector(min_samples=5),
             calls,
         )
+        reached = reachable_samples(reach, region, log.truth, log.q[0])
+        # the same throw 2 m to the robot's side never comes within reach
+        aside = dataclasses.replace(log.truth, p0=log.truth.p0 + [0.0, 2.0, 0.0])
+        missed = reachable_samples(reach, region, aside, log.q[0])
         client.stop()
     t = np.linspace(log.truth.t0, log.truth.time_at_height(0.0), 400)
     nearest = np.linalg.norm(log.truth.position(t) - region.center, axis=1).min()
@@ -209,6 +219,7 @@ def test_a_throw_through_the_reach_is_caught_over_zenoh_with_the_ideal_tracker()
     assert len(log.plan_t) > 3 and 0 < len(log.ik_call_s) <= len(log.plan_t)
     # the hand moved: the catch is not a ball falling into a resting hand
     assert np.linalg.norm(log.ee[-1] - log.ee[0]) > 0.05
+    assert reached > 0 and missed == 0
 
 
 @pytest.mark.slow
@@ -216,14 +227,18 @@ def test_the_quick_study_runs_end_to_end(tmp_path: Path) -> None:
     from catchsim_client.cli import main
 
     out = tmp_path / "out"
-    argv = ["experiment", "catch6", "--quick", "--trials", "2", "--methods", "classical,oracle"]
+    methods = ("classical", "oracle", "oracle_from_m")
+    argv = ["experiment", "catch6", "--quick", "--trials", "2", "--methods", ",".join(methods)]
     assert main([*argv, "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
     with (out / "trials.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert {(r["perception"], r["method"]) for r in rows} == {
-        (p, m) for p in ("camera", "ideal") for m in ("classical", "oracle")
+        (p, m) for p in ("camera", "ideal") for m in methods
     }
-    assert len(rows) == 8
+    assert len(rows) == 12
+    # counted once per throw, the same for every method and perception of that throw
+    per_seed = {(r["seed"], r["flight_reachable_samples"]) for r in rows}
+    assert len(per_seed) == 2 and all(int(n) >= 0 for _, n in per_seed)
     assert all(r["outcome"] in ("catch", "floor") for r in rows)
     success = (out / "success.md").read_text()
     assert "ci95_low" in success
@@ -233,3 +248,39 @@ def test_the_quick_study_runs_end_to_end(tmp_path: Path) -> None:
         table = list(csv.DictReader(fh))
     for row in table:
         assert float(row["ci95_low"]) <= float(row["success"]) <= float(row["ci95_high"])
+        assert 0 <= int(row["reachable_caught"]) <= int(row["reachable_n"]) <= 2
+
+
+def test_validation_throws_never_overlap_the_study_throws() -> None:
+    from catchsim_client.experiments.catch6 import trial_seeds
+
+    for seed in (0, 3):
+        study, validation = trial_seeds(seed, 500), trial_seeds(seed, 500, validation=True)
+        assert len(set(validation)) == 500 and not set(study) & set(validation)
+        assert validation == trial_seeds(seed + 1, 500)
+
+
+def _observations(n_phase_a: int, n_flight: int, truth: Parabola) -> Observations:
+    return Observations(
+        t=0.5,
+        phase_a=np.zeros((n_phase_a, 6)),
+        phase_a_t=np.linspace(0.0, 0.3, n_phase_a),
+        flight=np.zeros((n_flight, 3)),
+        flight_t=np.linspace(0.4, 0.5, n_flight),
+        truth=truth,
+    )
+
+
+def test_the_delayed_oracle_starts_when_the_real_predictor_would() -> None:
+    truth = _flight()
+    perfect_anticipation = DelayedOracle(phase_a_samples=10, flight_samples=6)
+    assert perfect_anticipation(0, _observations(9, 0, truth)) is None
+    assert perfect_anticipation(0, _observations(10, 0, truth)) is truth
+    # a throw with a short phase A: the flight samples start it, as they switch anticipation
+    assert perfect_anticipation(0, _observations(7, 5, truth)) is None
+    assert perfect_anticipation(0, _observations(7, 6, truth)) is truth
+    perfect_fit = DelayedOracle(phase_a_samples=None, flight_samples=5)
+    assert perfect_fit(0, _observations(30, 4, truth)) is None
+    assert perfect_fit(0, _observations(30, 5, truth)) is truth
+    with pytest.raises(ValueError):
+        DelayedOracle(None, 0)

@@ -69,6 +69,37 @@ class OraclePredictor:
         return obs.truth
 
 
+class DelayedOracle:
+    """The true trajectory from when a real predictor could first predict: a timing ceiling.
+
+    What a perfect predictor would catch if it could only start when a real one does. It
+    predicts once it has seen ``phase_a_samples`` phase-A samples or ``flight_samples``
+    flight samples, whichever comes first: ``(L, k)`` is a perfect anticipation network
+    (timed as :class:`AnticipationStrategy`, never switching), ``(None, m)`` a perfect
+    in-flight fit from the classical start sample.
+
+    Parameters
+    ----------
+    phase_a_samples : int or None
+        Phase-A samples that start the prediction (None: phase A does not).
+    flight_samples : int
+        Flight samples that start it in any case (>= 1).
+    """
+
+    def __init__(self, phase_a_samples: int | None, flight_samples: int) -> None:
+        if flight_samples < 1 or (phase_a_samples is not None and phase_a_samples < 1):
+            raise ValueError("sample counts must be >= 1")
+        self.phase_a_samples = phase_a_samples
+        self.flight_samples = flight_samples
+
+    def __call__(self, k: int, obs: Observations) -> Parabola | None:
+        if len(obs.flight_t) >= self.flight_samples:
+            return obs.truth
+        if self.phase_a_samples is not None and len(obs.phase_a_t) >= self.phase_a_samples:
+            return obs.truth
+        return None
+
+
 class ClassicalStrategy:
     """The classical method: a least-squares fit of the flight samples seen so far.
 

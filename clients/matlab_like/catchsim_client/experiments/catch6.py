@@ -50,6 +50,7 @@ from catchsim_client.experiments.study_config import (
 from catchsim_client.experiments.tables import write_table, write_trials
 
 if TYPE_CHECKING:
+    from catchsim_client.control.catch6 import Reach, Region
     from catchsim_client.control.strategies import Strategy
     from catchsim_client.predictors.fnn import NumpyFNN
     from catchsim_server.scene import Scene
@@ -64,7 +65,17 @@ DEFAULT_TRIALS = 200
 L_CAMERA = 10
 """Phase-A samples of the network input at 30 Hz: phase A lasts 0.4 to 0.7 s, 12 to 21
 frames, so 10 (0.33 s) is the longest window every throw has (method.md's L = 20 is at 100 Hz)."""
+SWITCH_K_CAMERA = 6
+"""Flight samples after which anticipation switches to the in-flight fit at 30 Hz, chosen on
+the validation throws (``--validation``, 100 throws, camera: k = 5, 6, 7, 8 caught 47, 49,
+44, 39; classical 46): the network's release error (~10 cm, 0.65 m/s) costs more than the
+early fit's from the sixth sample on. The 3R studies' k = 10 is 0.1 s at 100 Hz; at 30 Hz
+it is 0.33 s, half the flight, and caught 14 of 60 where k = 5 caught 29."""
 METHODS = ("classical", "anticipation", "oracle")
+CEILINGS = ("oracle_from_L", "oracle_from_m")
+"""Opt-in methods: the true flight from when anticipation (L phase-A samples) or the
+in-flight fit (m flight samples) first predicts; what perfect predictors would catch with
+the real ones' timing."""
 PERCEPTIONS = ("camera", "ideal")
 
 
@@ -83,15 +94,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--methods",
         default=",".join(METHODS),
-        help=f"comma-separated subset of {','.join(METHODS)}",
+        help=f"comma-separated subset of {','.join(METHODS + CEILINGS)} (default: "
+        f"{','.join(METHODS)})",
     )
+    parser.add_argument(
+        "--validation",
+        action="store_true",
+        help="throw the validation block (the next base seed's throws, never the study's) "
+        "to choose parameters such as --switch-k",
+    )
+    parser.set_defaults(switch_k=None)
 
 
-def trial_seeds(seed: int, n: int) -> list[int]:
-    """Reset seeds of the ``n`` throws of base seed ``seed``."""
+def trial_seeds(seed: int, n: int, validation: bool = False) -> list[int]:
+    """Reset seeds of the ``n`` throws of base seed ``seed``.
+
+    The validation block of base seed ``s`` is the study block of ``s + 1``: disjoint from
+    ``s``'s study throws, so a parameter chosen on it is not chosen on the throws that
+    report it.
+    """
     from catchsim_client.experiments.server_catch import SEED_STRIDE
 
-    base = (1000 * seed + SEED_STUDY) * SEED_STRIDE
+    base = (1000 * (seed + int(validation)) + SEED_STUDY) * SEED_STRIDE
     return [base + i for i in range(n)]
 
 
@@ -110,7 +134,8 @@ def write_ideal_scene(out: Path) -> Path:
 
 def study_config(args: argparse.Namespace, scene: Scene) -> StudyConfig:
     """The shared study configuration at this scene's camera rate and window."""
-    cfg = config_from_args(args)
+    switch_k = SWITCH_K_CAMERA if args.switch_k is None else args.switch_k
+    cfg = config_from_args(argparse.Namespace(**{**vars(args), "switch_k": switch_k}))
     return replace(cfg, rate_hz=float(scene.camera.rate_hz), L=L_CAMERA)
 
 
@@ -137,10 +162,12 @@ def train_model(
 
 
 def strategies(cfg: StudyConfig, model: NumpyFNN) -> dict[str, Strategy]:
-    """Classical, anticipation and the true flight (stateless, shared by every throw)."""
+    """Classical, anticipation, the true flight and its timing ceilings (stateless, shared
+    by every throw)."""
     from catchsim_client.control.strategies import (
         AnticipationStrategy,
         ClassicalStrategy,
+        DelayedOracle,
         OraclePredictor,
     )
 
@@ -148,6 +175,8 @@ def strategies(cfg: StudyConfig, model: NumpyFNN) -> dict[str, Strategy]:
         "classical": ClassicalStrategy(cfg.classical_m),
         "anticipation": AnticipationStrategy(FNNRelease(model), cfg.switch_k, start_on=cfg.L),
         "oracle": OraclePredictor(),
+        "oracle_from_L": DelayedOracle(cfg.L, cfg.switch_k),
+        "oracle_from_m": DelayedOracle(None, cfg.classical_m),
     }
 
 
@@ -199,8 +228,21 @@ def run_server(
                 logs[name].append(log)
                 bar.update()
         bar.close()
+        count_reachable(reach, region, logs)
         client.stop()
     return logs
+
+
+def count_reachable(reach: Reach, region: Region, logs: dict[str, list[Catch6Log]]) -> None:
+    """Set every log's ``flight_reachable``: one ``solve_ik`` round trip per throw."""
+    from catchsim_client.experiments.catch6_trial import reachable_samples
+
+    per_seed: dict[int, int] = {}
+    for method_logs in logs.values():
+        for log in method_logs:
+            if log.seed not in per_seed and log.truth is not None and len(log.q):
+                per_seed[log.seed] = reachable_samples(reach, region, log.truth, log.q[0])
+            log.flight_reachable = per_seed.get(log.seed, -1)
 
 
 def trial_rows(runs: dict[str, ServerRun]) -> list[dict[str, Any]]:
@@ -218,6 +260,7 @@ def trial_rows(runs: dict[str, ServerRun]) -> list[dict[str, Any]]:
                         "seed": log.seed,
                         "throw_seed": log.throw_seed,
                         "inside_aim": int(log.inside_aim),
+                        "flight_reachable_samples": log.flight_reachable,
                         "outcome": log.outcome,
                         "caught": int(log.success),
                         "event_time_s": log.event_time,
@@ -246,6 +289,7 @@ def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         n, caught = len(sub), sum(r["caught"] for r in sub)
         low, high = wilson_interval(caught, n)
         inside = [r for r in sub if r["inside_aim"]]
+        reachable = [r for r in sub if r["flight_reachable_samples"] > 0]
         approach = np.array([r["closest_approach_m"] for r in sub])
         error = np.array([r["prediction_error_m"] for r in sub])
         table.append(
@@ -259,6 +303,8 @@ def success_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "ci95_high": high,
                 "inside_aim_n": len(inside),
                 "inside_aim_caught": sum(r["caught"] for r in inside),
+                "reachable_n": len(reachable),
+                "reachable_caught": sum(r["caught"] for r in reachable),
                 "median_closest_m": float(np.nanmedian(approach)),
                 "median_prediction_error_m": float(np.nanmedian(error))
                 if np.isfinite(error).any()
@@ -422,13 +468,15 @@ def run(args: argparse.Namespace) -> int:
     cfg = study_config(args, scene)
     n = args.trials if args.trials is not None else QUICK_TRIALS if args.quick else DEFAULT_TRIALS
     chosen = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = sorted(set(chosen) - set(METHODS))
+    unknown = sorted(set(chosen) - set(METHODS + CEILINGS))
     if unknown or not chosen:
-        raise SystemExit(f"--methods: unknown {unknown or 'empty list'}; choose from {METHODS}")
+        raise SystemExit(
+            f"--methods: unknown {unknown or 'empty list'}; choose from {METHODS + CEILINGS}"
+        )
     write_config(cfg, scene.throws, f"scenes/{SCENE}.yaml", out)
     model, errors = train_model(cfg, cache, scene.throws)
     methods = {k: v for k, v in strategies(cfg, model).items() if k in chosen}
-    seeds = trial_seeds(cfg.seed, n)
+    seeds = trial_seeds(cfg.seed, n, args.validation)
 
     # perception row -> (extra server flags, endpoint of a running server or None)
     rows_to_run: dict[str, tuple[list[str], str | None]]
@@ -460,7 +508,8 @@ def run(args: argparse.Namespace) -> int:
     rows = trial_rows(runs)
     write_trials(out, rows)
     table = success_rows(rows)
-    title = f"6-DOF catching over the server, {n} throws per method, seeds {seeds[0]}.."
+    block = "validation throws" if args.validation else "throws"
+    title = f"6-DOF catching over the server, {n} {block} per method, seeds {seeds[0]}.."
     success_md = write_table(table, out, "success", title)
     timing = timing_rows(runs)
     cpu = f"{cpu_name()}, {os.cpu_count()} logical cores"
@@ -474,6 +523,8 @@ def run(args: argparse.Namespace) -> int:
     summary = {
         "trials_per_method": n,
         "seeds": [seeds[0], seeds[-1]],
+        "validation": args.validation,
+        "switch_k": cfg.switch_k,
         "connect": args.connect,
         "cpu": cpu,
         "camera_rate_hz": cfg.rate_hz,

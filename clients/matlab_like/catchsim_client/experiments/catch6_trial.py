@@ -26,7 +26,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from catchsim_client.client import Client
-from catchsim_client.control.catch6 import Catch6Controller, CatchTarget, IKBatch, Reach
+from catchsim_client.control.catch6 import (
+    Catch6Controller,
+    CatchTarget,
+    IKBatch,
+    Reach,
+    Region,
+    path_samples,
+)
 from catchsim_client.control.strategies import Strategy
 from catchsim_client.experiments.server_trial import (
     MAX_STEPS,
@@ -37,6 +44,7 @@ from catchsim_client.experiments.server_trial import (
     record_perception,
     start_throw,
 )
+from catchsim_client.predictors.parabola import Parabola
 
 IK_TOLERANCE = 0.01
 """m: a target counts as reachable when the catch-zone centre gets within 1 cm of it,
@@ -70,6 +78,9 @@ class Catch6Log(TrialLog):
         Wall time of each ``step`` call.
     ik_call_s : ndarray, shape (P,), s
         Wall time of each ``solve_ik`` call.
+    flight_reachable : int
+        Samples of the true flight the arm can reach (:func:`reachable_samples`; -1: not
+        counted).
     """
 
     ee: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
@@ -82,6 +93,7 @@ class Catch6Log(TrialLog):
     client_step_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     wire_step_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     ik_call_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    flight_reachable: int = -1
 
     def closest_approach(self) -> float:
         """Least distance (m) between the true ball and the catch-zone centre.
@@ -144,6 +156,19 @@ def server_reach(client: Client, tolerance: float = IK_TOLERANCE) -> tuple[Reach
         )
 
     return reach, calls
+
+
+def reachable_samples(
+    reach: Reach, region: Region, truth: Parabola, q_home: NDArray[np.float64]
+) -> int:
+    """How many 10 ms samples of the true flight the arm can reach: those inside ``region``,
+    solved by ``solve_ik`` as a path from ``q_home`` within the IK tolerance (one round
+    trip). A throw whose count is 0 never enters the reachable catch zone.
+    """
+    _, p = path_samples(truth, truth.t0, region)
+    if len(p) == 0:
+        return 0
+    return int(np.count_nonzero(reach(p, q_home, None).reachable))
 
 
 def run_catch6_trial(
