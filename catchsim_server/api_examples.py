@@ -125,6 +125,7 @@ EXAMPLES: dict[str, Examples] = {
         {"handle": BALL},
         {"not_found": CommandError("not_found", "no object named 'bal'", "name")},
     ),
+    "get_status": Examples({"no fields": {}}, _STATUS),
     "start": Examples({"no fields": {}}, {**_STATUS, "time": 0.0, "step": 0}),
     "stop": Examples({"no fields": {}}, {**_STATUS, "state": "stopped", "time": 0.0, "step": 0}),
     "pause": Examples(
@@ -211,6 +212,11 @@ EXAMPLES: dict[str, Examples] = {
             "positions": {"handles": JOINTS, "positions": _JOINTS["positions"]},
         },
         {"handles": JOINTS[:2], "positions": None, "velocities": [0.5, -3.14]},
+        {"not_found": CommandError("not_found", "no object with handle 99", "handles.0")},
+    ),
+    "set_joint_positions": Examples(
+        {"teleport two joints": {"handles": JOINTS[:2], "positions": [0.5, -0.3]}},
+        {"handles": JOINTS[:2], "positions": [0.5, -0.3], "velocities": None},
         {"not_found": CommandError("not_found", "no object with handle 99", "handles.0")},
     ),
     "solve_ik": Examples(

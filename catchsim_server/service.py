@@ -207,6 +207,11 @@ class Service:
             return self.world.set_joint_targets(command.values, None, command.slots)
         return self.world.set_joint_targets(None, command.values, command.slots)
 
+    def set_joint_positions(self, command: JointCommand) -> np.ndarray:
+        """Teleport joints to positions at rest (clipped to the limits, motors holding them);
+        return the positions applied."""
+        return self.world.set_joint_positions(command.values, command.slots)
+
     def solve_ik(
         self,
         targets: np.ndarray,

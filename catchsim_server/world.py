@@ -314,6 +314,17 @@ class World:
             pb.resetJointState(self.robot, index, float(qk), 0.0, physicsClientId=cid)
         self.set_joint_targets(np.asarray(q, dtype=float), None)
 
+    def set_joint_positions(self, positions: np.ndarray, slots: list[int]) -> np.ndarray:
+        """Teleport some controlled joints to ``positions`` (shape (k,), rad, clipped to the
+        limits) at rest, their motors holding them there; return the positions applied."""
+        cid = self._cid
+        lim = self.limits
+        idx = np.asarray(slots, dtype=int)
+        applied = np.clip(np.asarray(positions, dtype=float), lim.lower[idx], lim.upper[idx])
+        for slot, qk in zip(slots, applied.tolist(), strict=True):
+            pb.resetJointState(self.robot, self._joint_index[slot], qk, 0.0, physicsClientId=cid)
+        return self.set_joint_targets(applied, None, slots)
+
     # joints -----------------------------------------------------------------------------
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions (rad) and velocities (rad/s) of the controlled joints, shape (n,)."""

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Annotated
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from catchsim_server.commands.models import Handle, Joints, JointTargets, joint_command
+from catchsim_server.commands.models import (
+    MAX_SPEED,
+    Handle,
+    Joints,
+    JointTargets,
+    bounded,
+    joint_command,
+)
 from catchsim_server.registry import Request, Response, command
+from catchsim_server.service import JointCommand
 
 if TYPE_CHECKING:
     from catchsim_server.service import Service
@@ -45,3 +53,29 @@ def set_joint_targets(s: Service, req: JointTargets) -> TargetsResponse:
     command_ = joint_command(s, req, "")
     applied = s.set_joint_targets(command_).tolist()
     return TargetsResponse(handles=req.handles, **{command_.kind: applied})
+
+
+class JointPositions(Request):
+    handles: Annotated[list[Handle], Field(min_length=1, max_length=32)]
+    positions: list[float] = Field(description="rad, clipped to limits")
+
+    @model_validator(mode="after")
+    def _matching(self) -> JointPositions:
+        if len(self.positions) != len(self.handles):
+            raise ValueError(f"{len(self.positions)} positions for {len(self.handles)} handles")
+        if len(set(self.handles)) != len(self.handles):
+            raise ValueError("handles repeat")
+        return self
+
+
+@command("set_joint_positions", JointPositions, TargetsResponse, control=True)
+def set_joint_positions(s: Service, req: JointPositions) -> TargetsResponse:
+    """Teleport controlled joints to positions at rest, clipped to their limits.
+
+    The joints' motors are given the same positions as targets, so they hold them (V-REP's
+    and CoppeliaSim's ``setJointPosition``). Physics does not run: the move is instant.
+    """
+    slots = s.joint_slots(req.handles, "handles")
+    values = bounded(req.positions, MAX_SPEED, "positions", "rad")
+    applied = s.set_joint_positions(JointCommand(slots, values, "positions")).tolist()
+    return TargetsResponse(handles=req.handles, positions=applied)

@@ -92,6 +92,12 @@ def get_object_handle(s: Service, req: NameRequest) -> HandleResponse:
 
 
 # lifecycle -----------------------------------------------------------------------------------
+@command("get_status", Empty, Status)
+def get_status(s: Service, req: Empty) -> Status:
+    """Lifecycle state, synchronous mode, simulation time and step (a cheap part of info)."""
+    return status(s)
+
+
 @command("start", Empty, Status, control=True)
 def start(s: Service, req: Empty) -> Status:
     """Start (or resume) the simulation."""

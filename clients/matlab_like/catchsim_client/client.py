@@ -28,6 +28,7 @@ READ_ONLY_COMMANDS = frozenset(
     {
         "info",
         "get_object_handle",
+        "get_status",
         "get_object_pose",
         "get_object_velocity",
         "get_joint_state",
@@ -46,6 +47,7 @@ command, known or not, may have taken it."""
 COMMAND_METHODS = {
     "info": "info",
     "get_object_handle": "handle",
+    "get_status": "status",
     "start": "start",
     "stop": "stop",
     "pause": "pause",
@@ -58,6 +60,7 @@ COMMAND_METHODS = {
     "set_object_velocity": "set_velocity",
     "get_joint_state": "joint_state",
     "set_joint_targets": "set_joint_targets",
+    "set_joint_positions": "set_joint_positions",
     "solve_ik": "solve_ik",
     "set_signal": "set_signal",
     "get_signal": "get_signal",
@@ -149,6 +152,10 @@ class Client:
         return self.info()["joint_handles"]
 
     # lifecycle ----------------------------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        """``state``, ``synchronous``, ``time`` (s) and ``step``."""
+        return self.call("get_status")
+
     def start(self) -> dict[str, Any]:
         return self.call("start")
 
@@ -254,6 +261,16 @@ class Client:
             handles=list(handles),
             positions=None if positions is None else [float(v) for v in positions],
             velocities=None if velocities is None else [float(v) for v in velocities],
+        )
+
+    def set_joint_positions(
+        self, handles: Sequence[int], positions: Sequence[float]
+    ) -> dict[str, Any]:
+        """Teleport joints to ``positions`` (rad, clipped) at rest, motors holding them."""
+        return self.call(
+            "set_joint_positions",
+            handles=list(handles),
+            positions=[float(v) for v in positions],
         )
 
     # signals ------------------------------------------------------------------------------
