@@ -1,8 +1,9 @@
-"""``catchsim-server``: serve a scene over zenoh and HTTP.
+"""``catchsim-server``: serve a scene over zenoh, HTTP and CoppeliaSim's ZMQ remote API.
 
-    catchsim-server --scene catch_6dof --http 127.0.0.1:8000 --listen tcp/127.0.0.1:7447
+    catchsim-server --scene catch_6dof --http 127.0.0.1:8000 --listen tcp/127.0.0.1:7447 \
+        --zmq 127.0.0.1:23000
 
-Prints one line starting with ``catchsim-server ready`` when both transports serve, and
+Prints one line starting with ``catchsim-server ready`` when every transport serves, and
 exits non-zero with a one-line message on a bad scene or a busy port. The token may also
 come from the environment variable ``CATCHSIM_TOKEN``; serving beyond loopback without one
 prints a one-line warning to stderr.
@@ -25,6 +26,7 @@ from catchsim_server.scene import SceneError, load_scene
 
 if TYPE_CHECKING:
     import zenoh
+    import zmq
 
     from catchsim_server.service import Service
     from catchsim_server.service_loop import ServiceLoop
@@ -72,8 +74,16 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="discover zenoh peers by multicast (off: endpoints are explicit)",
     )
-    p.add_argument("--no-http", action="store_true", help="serve zenoh only")
-    p.add_argument("--no-zenoh", action="store_true", help="serve HTTP only")
+    p.add_argument("--no-http", action="store_true", help="do not serve HTTP")
+    p.add_argument("--no-zenoh", action="store_true", help="do not serve zenoh")
+    p.add_argument(
+        "--zmq",
+        type=_host_port,
+        default=("127.0.0.1", 23000),
+        metavar="HOST:PORT",
+        help="CoppeliaSim ZMQ remote API bind address (default: 127.0.0.1:23000)",
+    )
+    p.add_argument("--no-zmq", action="store_true", help="do not serve the ZMQ remote API")
     p.add_argument(
         "--token",
         default=os.environ.get(TOKEN_ENV),
@@ -161,6 +171,8 @@ def _exposed(args: argparse.Namespace, listen: Sequence[str]) -> list[str]:
     exposed = []
     if not args.no_http and not _is_loopback(args.http[0]):
         exposed.append(f"http {args.http[0]}:{args.http[1]}")
+    if not args.no_zmq and not _is_loopback(args.zmq[0]):
+        exposed.append(f"zmq {args.zmq[0]}:{args.zmq[1]}")
     if not args.no_zenoh:
         for endpoint in listen:
             host = _zenoh_host(endpoint)
@@ -176,8 +188,8 @@ def _fail(message: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.no_http and args.no_zenoh:
-        return _fail("--no-http and --no-zenoh leave nothing to serve")
+    if args.no_http and args.no_zenoh and args.no_zmq:
+        return _fail("--no-http, --no-zenoh and --no-zmq leave nothing to serve")
     try:
         scene = load_scene(args.scene)
     except SceneError as exc:
@@ -196,6 +208,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             sock = _bind(*args.http)
         except OSError as exc:
             return _fail(f"cannot bind HTTP to {args.http[0]}:{args.http[1]}: {exc.strerror}")
+
+    zmq_socket = None
+    if not args.no_zmq:
+        import zmq
+
+        from catchsim_server.transports.zmq import bind as bind_zmq
+
+        try:
+            zmq_socket = bind_zmq(*args.zmq)
+        except zmq.ZMQError as exc:
+            return _fail(f"cannot bind ZMQ to {args.zmq[0]}:{args.zmq[1]}: {exc.strerror}")
 
     from catchsim_server.service import Service
 
@@ -239,12 +262,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         ready += " http=off"
     else:
         ready += f" http=http://{args.http[0]}:{args.http[1]}"
+    ready += " zmq=off" if zmq_socket is None else f" zmq=tcp://{args.zmq[0]}:{args.zmq[1]}"
     # SIGTERM ends the server like SIGINT: uvicorn shuts down gracefully, then re-raises the
     # signal to this handler, and the finally-blocks close zenoh and physics
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         with asyncio.Runner(loop_factory=_loop_factory()) as aio:
-            aio.run(_serve(service, session, sock, args.busy_poll, ready))
+            aio.run(_serve(service, session, sock, args.busy_poll, ready, zmq_socket))
     except KeyboardInterrupt:
         pass
     finally:
@@ -272,9 +296,10 @@ async def _serve(
     sock: socket.socket | None,
     busy_poll: float,
     ready: str,
+    zmq_socket: zmq.Socket | None = None,
 ) -> None:
     """Serve ``service`` on this event loop until interrupted: zenoh on ``session``, HTTP on
-    ``sock`` (either may be None)."""
+    ``sock``, the ZMQ remote API on ``zmq_socket`` (any may be None)."""
     from catchsim_server.service_loop import ServiceLoop
 
     runner = ServiceLoop(service, asyncio.get_running_loop(), busy_poll)
@@ -283,6 +308,11 @@ async def _serve(
         from catchsim_server.transports.zenoh import ZenohTransport
 
         transport = ZenohTransport(runner, session)
+    zmq_transport = None
+    if zmq_socket is not None:
+        from catchsim_server.transports.zmq import ZmqTransport
+
+        zmq_transport = ZmqTransport(runner, zmq_socket)
     try:
         if sock is None:
             stop = asyncio.Event()
@@ -296,6 +326,8 @@ async def _serve(
         else:
             await _serve_http(runner, sock, ready)
     finally:
+        if zmq_transport is not None:
+            zmq_transport.close()
         if transport is not None:
             transport.close()
         runner.close()

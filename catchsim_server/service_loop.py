@@ -22,7 +22,9 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
-from catchsim_server.dispatch import run_json
+from pydantic import BaseModel
+
+from catchsim_server.dispatch import execute, run_json
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import PreparedCall
 from catchsim_server.service import Service
@@ -87,6 +89,20 @@ class ServiceLoop:
         result = run_json(self.service, call)
         self.served()
         return result
+
+    def execute(self, call: PreparedCall) -> BaseModel:
+        """Run ``call`` now (loop thread) and return its typed response:
+        :func:`~catchsim_server.dispatch.execute`, then :meth:`served`.
+
+        Raises
+        ------
+        CommandError
+            The command was refused and changed nothing.
+        """
+        try:
+            return execute(self.service, call)
+        finally:
+            self.served()
 
     def served(self) -> None:
         """A call was served (loop thread): poll on for ``busy_poll`` s; start the

@@ -19,8 +19,14 @@ from catchsim_server.scene import SceneError, load_scene
 CLI = [sys.executable, "-m", "catchsim_server.cli"]
 
 
+def cli(*args: str) -> list[str]:
+    """The server's command line with ``args``, its ZMQ transport on a free port (the
+    default, 23000, may be taken by another server on this machine)."""
+    return [*CLI, "--zmq", f"127.0.0.1:{free_port()}", *args]
+
+
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=60)
 
 
 def test_bad_scene_names_file_field_and_reason(tmp_path: Path) -> None:
@@ -88,6 +94,20 @@ def test_busy_zenoh_port_fails_clearly() -> None:
     assert done.returncode != 0 and "cannot open zenoh" in done.stderr
 
 
+def test_busy_zmq_port_fails_clearly() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        done = run_cli("--no-http", "--no-zenoh", "--zmq", f"127.0.0.1:{port}")
+    assert done.returncode != 0 and "cannot bind ZMQ to 127.0.0.1:" in done.stderr
+
+
+def test_nothing_to_serve_fails_clearly() -> None:
+    done = run_cli("--no-http", "--no-zenoh", "--no-zmq")
+    assert done.returncode != 0 and "leave nothing to serve" in done.stderr
+
+
 def test_help_lists_the_contract_flags() -> None:
     done = run_cli("--help")
     for flag in (
@@ -98,6 +118,8 @@ def test_help_lists_the_contract_flags() -> None:
         "--mode",
         "--no-http",
         "--no-zenoh",
+        "--zmq",
+        "--no-zmq",
         "--token",
         "--seed",
     ):
@@ -134,7 +156,7 @@ def test_server_stops_on_a_signal(transports: str, sig: signal.Signals) -> None:
     http = ["--no-http"] if transports == "zenoh only" else ["--http", f"127.0.0.1:{free_port()}"]
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
-        [*CLI, "--camera", "off", "--listen", endpoint, *http],
+        cli("--camera", "off", "--listen", endpoint, *http),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -161,7 +183,7 @@ def _stderr_of_a_ready_server(*args: str) -> str:
     """Start the server, wait for its ready line, stop it and return what it wrote to stderr."""
     env = {k: v for k, v in os.environ.items() if k != "CATCHSIM_TOKEN"}
     proc = subprocess.Popen(
-        [*CLI, "--camera", "off", *args],
+        cli("--camera", "off", *args),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -184,6 +206,7 @@ def _stderr_of_a_ready_server(*args: str) -> str:
         ("http", None, "http 0.0.0.0:"),
         ("zenoh", None, "zenoh tcp/0.0.0.0:"),
         ("zenoh", "secret", None),
+        ("zmq", None, "zmq 0.0.0.0:"),
         ("loopback", None, None),
     ],
 )
@@ -194,6 +217,7 @@ def test_serving_beyond_loopback_without_a_token_warns(
     args = {
         "http": ["--no-zenoh", "--http", f"0.0.0.0:{port}"],
         "zenoh": ["--no-http", "--listen", f"tcp/0.0.0.0:{port}"],
+        "zmq": ["--no-http", "--no-zenoh", "--zmq", f"0.0.0.0:{port}"],
         "loopback": ["--http", f"127.0.0.1:{port}", "--listen", f"tcp/127.0.0.1:{free_port()}"],
     }[where]
     stderr = _stderr_of_a_ready_server(*args, *(["--token", token] if token else []))

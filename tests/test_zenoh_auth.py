@@ -162,7 +162,7 @@ def test_the_attachment_token_is_still_checked(guarded: EmbeddedServer) -> None:
 @pytest.mark.parametrize("token", ["", "two\nlines"])
 def test_a_token_zenoh_cannot_take_is_refused_at_start(token: str) -> None:
     run = subprocess.run(
-        [sys.executable, "-m", "catchsim_server.cli", "--no-http", "--token", token]
+        [sys.executable, "-m", "catchsim_server.cli", "--no-http", "--no-zmq", "--token", token]
         + ["--listen", f"tcp/127.0.0.1:{free_port()}"],
         capture_output=True,
         text=True,

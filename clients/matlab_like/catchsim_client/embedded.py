@@ -42,6 +42,9 @@ class EmbeddedServer:
         ``http://127.0.0.1:<port>``.
     zenoh_endpoint : str
         ``tcp/127.0.0.1:<port>``.
+    zmq_port : int
+        Port of CoppeliaSim's ZMQ remote API on 127.0.0.1 (``RemoteAPIClient("127.0.0.1",
+        zmq_port)``).
     """
 
     def __init__(
@@ -62,7 +65,7 @@ class EmbeddedServer:
 
     def start(self) -> EmbeddedServer:
         """Start the server and wait for its ready line."""
-        http_port, zenoh_port = free_port(), free_port()
+        http_port, zenoh_port, self.zmq_port = free_port(), free_port(), free_port()
         self.http_url = f"http://127.0.0.1:{http_port}"
         self.zenoh_endpoint = f"tcp/127.0.0.1:{zenoh_port}"
         cmd = [
@@ -75,6 +78,8 @@ class EmbeddedServer:
             f"127.0.0.1:{http_port}",
             "--listen",
             self.zenoh_endpoint,
+            "--zmq",
+            f"127.0.0.1:{self.zmq_port}",
             "--seed",
             str(self.seed),
             *self.extra_args,
