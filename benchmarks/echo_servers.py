@@ -3,12 +3,15 @@
     python benchmarks/echo_servers.py zenoh tcp/127.0.0.1:PORT
     python benchmarks/echo_servers.py zenoh-polled tcp/127.0.0.1:PORT
     python benchmarks/echo_servers.py http 127.0.0.1:PORT
+    python benchmarks/echo_servers.py zmq 127.0.0.1:PORT
 
 ``zenoh``: a queryable on ``bench/echo/plain`` whose callback replies with the query's
 payload, the plain way. ``zenoh-polled`` (on ``bench/echo/polled``): the scene server's way,
 a queryable channel that one thread pulls from, polling without sleeping for 2 ms after each
 query and blocking in the channel otherwise.
 ``http``: an ``async`` FastAPI route returning the request body.
+``zmq``: a pyzmq REP socket that decodes each CBOR request and answers CoppeliaSim's
+``{"ret": []}`` in CBOR (what ``sim.step`` returns), blocking in ``recv`` between requests.
 """
 
 from __future__ import annotations
@@ -69,9 +72,23 @@ def serve_http(address: str) -> None:
     server.run()
 
 
+def serve_zmq(address: str) -> None:
+    import cbor2
+    import zmq
+
+    sock = zmq.Context.instance().socket(zmq.REP)
+    sock.bind(f"tcp://{address}")
+    print("echo ready", flush=True)
+    while True:
+        cbor2.loads(sock.recv())
+        sock.send(cbor2.dumps({"ret": []}))
+
+
 if __name__ == "__main__":
     kind, where = sys.argv[1], sys.argv[2]
     if kind == "http":
         serve_http(where)
+    elif kind == "zmq":
+        serve_zmq(where)
     else:
         serve_zenoh(where, polled=kind == "zenoh-polled")

@@ -15,12 +15,15 @@ Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1
   the server's thread waits that long between steps and finds its caches cold;
 * raw echoes, each returning a payload the size of a step reply: a zenoh queryable
   replying from its callback (the plain way), one served the server's way (a channel
-  pulled by one thread that busy-polls after each query), and an async FastAPI route.
+  pulled by one thread that busy-polls after each query), and an async FastAPI route;
+* ZMQ: ``sim.step()`` from the unmodified CoppeliaSim client (``RemoteAPIClient``) to the
+  same server, against a raw pyzmq REQ/REP round trip of the same CBOR request and reply.
 
 Targets: zenoh step <= 1.3 x (raw zenoh queryable echo + in-process step), with the same
 ratio against the polled echo printed as a tighter floor; HTTP step <= 1.3 x (FastAPI echo
-+ in-process step); sim seconds per wall second over zenoh >= 25, the median of
-``--windows`` runs of ``--steps`` consecutive steps (all of them printed).
++ in-process step); ZMQ ``sim.step()`` <= 1.3 x (raw CBOR REQ/REP echo + in-process step);
+sim seconds per wall second over zenoh >= 25, the median of ``--windows`` runs of
+``--steps`` consecutive steps (all of them printed).
 """
 
 from __future__ import annotations
@@ -34,7 +37,10 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import cbor2
 import httpx
+import zmq
+from coppeliasim_zmqremoteapi_client import RemoteAPIClient
 
 from catchsim_client.embedded import EmbeddedServer, free_port
 from catchsim_client.wire import ZenohWire
@@ -104,7 +110,12 @@ def main() -> None:
     zecho = start_echo("zenoh", f"tcp/127.0.0.1:{zport}")
     pecho = start_echo("zenoh-polled", f"tcp/127.0.0.1:{pport}")
     hecho = start_echo("http", f"127.0.0.1:{hport}")
-    srv = EmbeddedServer("catch_6dof", extra_args=["--camera", "off"]).start()
+    qport = free_port()
+    qecho = start_echo("zmq", f"127.0.0.1:{qport}")
+    # the ZMQ client has a lease of its own: a short one lapses between the rounds' blocks
+    srv = EmbeddedServer(
+        "catch_6dof", extra_args=["--camera", "off", "--lease-timeout", "0.005"]
+    ).start()
     lazy = EmbeddedServer("catch_6dof", extra_args=["--camera", "off", "--busy-poll", "0"])
     times: dict[str, list[float]] = {}
 
@@ -152,6 +163,18 @@ def main() -> None:
         def hecho_once() -> bytes:
             return echo_http.post("/echo", content=payload).content
 
+        zmq_echo = zmq.Context.instance().socket(zmq.REQ)
+        zmq_echo.connect(f"tcp://127.0.0.1:{qport}")
+        step_request = {"func": "sim.step", "args": [True], "uuid": "bench", "argsL": 1}
+
+        def qecho_once() -> object:
+            zmq_echo.send(cbor2.dumps(step_request))
+            return cbor2.loads(zmq_echo.recv())
+
+        coppelia = RemoteAPIClient("127.0.0.1", srv.zmq_port)
+        sim = coppelia.require("sim")
+        coppelia.setStepping(True)
+
         rounds(
             {
                 "local": local_once,
@@ -160,6 +183,8 @@ def main() -> None:
                 "hecho": hecho_once,
                 "zstep": lambda: z.call("step", {"n": 1}),
                 "hstep": lambda: h.post("/v1/step", content=raw_step).content,
+                "qecho": qecho_once,
+                "qstep": sim.step,
             },
             idle=True,
         )
@@ -171,8 +196,9 @@ def main() -> None:
             for _ in range(args.steps):
                 z.call("step", {"n": 1})
             realtime.append(args.steps * 0.01 / (time.perf_counter() - wall))
-        for closable in (z, h):
+        for closable in (z, h, zmq_echo):
             closable.close()
+        del sim, coppelia
         srv.stop()
         lazy.start()
         z0 = ZenohWire([lazy.zenoh_endpoint], client_id="bench")
@@ -195,6 +221,7 @@ def main() -> None:
         zecho.terminate()
         pecho.terminate()
         hecho.terminate()
+        qecho.terminate()
         srv.stop()
         lazy.stop()
         local.close()
@@ -204,6 +231,7 @@ def main() -> None:
     p_ratio = med["zstep"] / (med["pecho"] + med["local"])
     windows = ", ".join(f"{x:.1f}" for x in realtime)
     h_ratio = med["hstep"] / (med["hecho"] + med["local"])
+    q_ratio = med["qstep"] / (med["qecho"] + med["local"])
     rows = [
         ("in-process step (full command path)", f"{med['local']:.0f} us", ""),
         (
@@ -214,13 +242,16 @@ def main() -> None:
         (f"raw zenoh echo, callback ({size} B)", f"{med['zecho']:.0f} us", "floor"),
         (f"raw zenoh echo, polled channel ({size} B)", f"{med['pecho']:.0f} us", "floor"),
         (f"raw FastAPI echo ({size} B)", f"{med['hecho']:.0f} us", "floor"),
+        ("raw pyzmq REQ/REP CBOR echo (sim.step's messages)", f"{med['qecho']:.0f} us", "floor"),
         ("zenoh step round trip", f"{med['zstep']:.0f} us", ""),
         ("HTTP step round trip", f"{med['hstep']:.0f} us", ""),
+        ("ZMQ sim.step() round trip (CoppeliaSim client)", f"{med['qstep']:.0f} us", ""),
         ("  zenoh step, server with --busy-poll 0", f"{med['zstep0']:.0f} us", "context"),
         ("  HTTP step, server with --busy-poll 0", f"{med['hstep0']:.0f} us", "context"),
         ("zenoh step / (callback echo + in-process)", f"{z_ratio:.2f} x", "<= 1.3 x"),
         ("zenoh step / (polled echo + in-process)", f"{p_ratio:.2f} x", "tighter floor"),
         ("HTTP step / (FastAPI echo + in-process)", f"{h_ratio:.2f} x", "<= 1.3 x"),
+        ("ZMQ sim.step() / (ZMQ echo + in-process)", f"{q_ratio:.2f} x", "<= 1.3 x"),
         (
             "  same, server with --busy-poll 0",
             f"{med['hstep0'] / (med['hecho0'] + med['local0']):.2f} x",
