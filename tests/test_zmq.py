@@ -4,9 +4,13 @@
 from __future__ import annotations
 
 import math
+import re
 import struct
+import subprocess
+import sys
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import cbor2
@@ -402,3 +406,22 @@ def test_the_same_seed_gives_the_same_observations_over_zmq_and_zenoh(
     assert zmq_samples and len(zmq_samples) == len(zenoh_samples)
     assert over_zmq == over_zenoh  # bit for bit
     assert zmq_samples == zenoh_samples
+
+
+# the documented loop -----------------------------------------------------------------------
+DOC = Path(__file__).resolve().parents[1] / "docs" / "coppeliasim.md"
+
+
+def test_the_documented_python_loop_runs_as_written() -> None:
+    blocks = re.findall(r"^```python\n(.*?)^```", DOC.read_text(), re.S | re.M)
+    assert len(blocks) == 1 and "RemoteAPIClient(" in blocks[0]
+    with EmbeddedServer("catch_6dof") as s:
+        code = blocks[0].replace('"127.0.0.1", 23000', f'"127.0.0.1", {s.zmq_port}')
+        assert "23000" not in code
+        done = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+        )
+    assert done.returncode == 0, done.stderr
+    printed = done.stdout.strip()
+    assert printed.endswith("the ball is caught")
+    assert f"It prints `{printed}`" in DOC.read_text()  # the page shows what it printed
