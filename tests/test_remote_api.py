@@ -70,6 +70,35 @@ def test_signals_and_ping(cid: int) -> None:
     assert rc == 0 and ms > 0
 
 
+def test_orientation_joint_position_string_signals_and_parameters(cid: int) -> None:
+    blocking = vrep.simx_opmode_blocking
+    _, ball = vrep.simxGetObjectHandle(cid, "ball", blocking)
+    _, hand = vrep.simxGetObjectHandle(cid, "hand", blocking)
+    _, joint = vrep.simxGetObjectHandle(cid, "joint2", blocking)
+    assert vrep.simxStopSimulation(cid, blocking) == 0
+    assert vrep.simxSetObjectOrientation(cid, ball, -1, [0.3, -0.2, 0.1], blocking) == 0
+    rc, euler = vrep.simxGetObjectOrientation(cid, ball, -1, blocking)
+    assert rc == 0 and euler == pytest.approx([0.3, -0.2, 0.1], abs=1e-9)
+    rc, quat = vrep.simxGetObjectQuaternion(cid, ball, -1, blocking)
+    assert rc == 0 and sum(v * v for v in quat) == pytest.approx(1.0)
+    rc, relative = vrep.simxGetObjectQuaternion(cid, ball, hand, blocking)
+    assert rc == 0 and len(relative) == 4
+    assert vrep.simxSetObjectOrientation(cid, ball, hand, [0, 0, 0], blocking) != 0
+    assert vrep.simxSetJointPosition(cid, joint, -0.4, blocking) == 0
+    assert vrep.simxGetJointPosition(cid, joint, blocking) == (0, pytest.approx(-0.4))
+    assert vrep.simxSetStringSignal(cid, "note", "hello", blocking) == 0
+    assert vrep.simxGetStringSignal(cid, "note", blocking) == (0, "hello")
+    assert vrep.simxGetAndClearStringSignal(cid, "note", blocking) == (0, "hello")
+    rc, _ = vrep.simxGetStringSignal(cid, "note", blocking)
+    assert rc == vrep.simx_return_remote_error_flag
+    assert vrep.simxSetIntegerSignal(cid, "count", 3, blocking) == 0
+    assert vrep.simxClearIntegerSignal(cid, "count", blocking) == 0
+    rc, dt = vrep.simxGetFloatingParameter(cid, vrep.sim_floatparam_simulation_time_step, 0)
+    assert rc == 0 and dt == 0.01
+    packed = vrep.simxPackFloats([1.0, -2.5, 3.25])
+    assert vrep.simxUnpackFloats(packed) == [1.0, -2.5, 3.25]
+
+
 def test_buffer_without_streaming_has_no_value(cid: int) -> None:
     _, ball = vrep.simxGetObjectHandle(cid, "ball", vrep.simx_opmode_blocking)
     rc, value = vrep.simxGetObjectPosition(cid, ball, -1, vrep.simx_opmode_buffer)

@@ -159,7 +159,12 @@ class ZmqTransport:
             return
         reply = self.handle(raw)
         try:
-            self.socket.send(cbor2.dumps(reply), zmq.NOBLOCK)
+            encoded = cbor2.dumps(reply)
+        except Exception as exc:  # a REP socket must answer, or it takes no more requests
+            log.exception("ZMQ reply not encodable")
+            encoded = cbor2.dumps({"err": f"internal: the reply is not CBOR ({exc})"})
+        try:
+            self.socket.send(encoded, zmq.NOBLOCK)
         except zmq.ZMQError:  # the client is gone; the call has run all the same
             log.warning("could not send a ZMQ reply", exc_info=True)
 

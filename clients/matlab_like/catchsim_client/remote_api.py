@@ -295,6 +295,77 @@ def simxSetObjectPosition(
     return rc
 
 
+def _orientation(
+    clientID: int, objectHandle: int, relativeToObjectHandle: int, operationMode: int
+) -> tuple[int, Any]:
+    """The object's orientation as a scipy ``Rotation``, in the world or another frame."""
+    from scipy.spatial.transform import Rotation
+
+    def from_state(state: dict[str, Any]) -> Any:
+        obj = state["objects"].get(str(objectHandle))
+        return None if obj is None else Rotation.from_quat(obj["orientation"])
+
+    if relativeToObjectHandle == _WORLD:
+        return _read(
+            clientID,
+            operationMode,
+            ("pose", objectHandle),
+            "get_object_pose",
+            {"handle": objectHandle},
+            lambda r: Rotation.from_quat(r["orientation"]),
+            from_state,
+        )
+    rc, pose = _blocking(clientID, "get_object_pose", handle=objectHandle)
+    rc2, ref = _blocking(clientID, "get_object_pose", handle=relativeToObjectHandle)
+    if pose is None or ref is None:
+        return rc | rc2, None
+    rot = Rotation.from_quat(ref["orientation"]).inv() * Rotation.from_quat(pose["orientation"])
+    return simx_return_ok, rot
+
+
+def simxGetObjectOrientation(
+    clientID: int, objectHandle: int, relativeToObjectHandle: int, operationMode: int
+) -> tuple[int, list[float] | None]:
+    """Euler angles alpha, beta, gamma (rad; about the object's own x, then y, then z), in
+    the world (``-1``) or relative to another object (blocking only)."""
+    rc, rot = _orientation(clientID, objectHandle, relativeToObjectHandle, operationMode)
+    return rc, None if rot is None else rot.as_euler("XYZ").tolist()
+
+
+def simxGetObjectQuaternion(
+    clientID: int, objectHandle: int, relativeToObjectHandle: int, operationMode: int
+) -> tuple[int, list[float] | None]:
+    """Orientation quaternion (x, y, z, w), as :func:`simxGetObjectOrientation`."""
+    rc, rot = _orientation(clientID, objectHandle, relativeToObjectHandle, operationMode)
+    return rc, None if rot is None else rot.as_quat().tolist()
+
+
+def simxSetObjectOrientation(
+    clientID: int,
+    objectHandle: int,
+    relativeToObjectHandle: int,
+    eulerAngles: list[float],
+    operationMode: int,
+) -> int:
+    """Turn a free body to Euler angles alpha, beta, gamma (rad; world frame only)."""
+    from scipy.spatial.transform import Rotation
+
+    if relativeToObjectHandle != _WORLD:
+        return simx_return_local_error_flag
+    rc, pose = _blocking(clientID, "get_object_pose", handle=objectHandle)
+    if pose is None:
+        return rc
+    quat = Rotation.from_euler("XYZ", [float(v) for v in eulerAngles]).as_quat().tolist()
+    rc, _ = _blocking(
+        clientID,
+        "set_object_pose",
+        handle=objectHandle,
+        position=pose["position"],
+        orientation=quat,
+    )
+    return rc
+
+
 def simxGetObjectVelocity(
     clientID: int, objectHandle: int, operationMode: int
 ) -> tuple[int, list[float] | None, list[float] | None]:
@@ -329,6 +400,16 @@ def simxGetJointPosition(
         lambda r: r["positions"][0],
         _joint_from_state(jointHandle),
     )
+
+
+def simxSetJointPosition(
+    clientID: int, jointHandle: int, position: float, operationMode: int
+) -> int:
+    """Teleport a joint to ``position`` (rad, clipped) at rest, its motor holding it."""
+    rc, _ = _blocking(
+        clientID, "set_joint_positions", handles=[jointHandle], positions=[float(position)]
+    )
+    return rc
 
 
 def simxSetJointTargetPosition(
@@ -457,6 +538,65 @@ def simxSetIntegerSignal(
 ) -> int:
     rc, _ = _blocking(clientID, "set_signal", name=signalName, value=int(signalValue))
     return rc
+
+
+def simxClearIntegerSignal(clientID: int, signalName: str, operationMode: int) -> int:
+    rc, _ = _blocking(clientID, "clear_signal", name=signalName)
+    return rc
+
+
+def simxGetStringSignal(clientID: int, signalName: str, operationMode: int) -> tuple[int, str]:
+    rc, value = _get_signal(clientID, signalName, operationMode)
+    return rc, "" if value is None else str(value)
+
+
+def simxSetStringSignal(
+    clientID: int, signalName: str, signalValue: str | bytes, operationMode: int
+) -> int:
+    value = signalValue.decode() if isinstance(signalValue, bytes) else str(signalValue)
+    rc, _ = _blocking(clientID, "set_signal", name=signalName, value=value)
+    return rc
+
+
+def simxClearStringSignal(clientID: int, signalName: str, operationMode: int) -> int:
+    rc, _ = _blocking(clientID, "clear_signal", name=signalName)
+    return rc
+
+
+def simxGetAndClearStringSignal(
+    clientID: int, signalName: str, operationMode: int
+) -> tuple[int, str]:
+    """Read a string signal and clear it (two calls; blocking only)."""
+    rc, value = simxGetStringSignal(clientID, signalName, simx_opmode_blocking)
+    if rc == simx_return_ok:
+        rc = simxClearStringSignal(clientID, signalName, simx_opmode_blocking)
+    return rc, value
+
+
+sim_floatparam_simulation_time_step = 1
+"""V-REP's parameter id of the simulation time step."""
+
+
+def simxGetFloatingParameter(
+    clientID: int, paramIdentifier: int, operationMode: int
+) -> tuple[int, float]:
+    """Only ``sim_floatparam_simulation_time_step``: the control step, s (what one
+    :func:`simxSynchronousTrigger` advances)."""
+    if paramIdentifier != sim_floatparam_simulation_time_step:
+        return simx_return_remote_error_flag, 0.0
+    rc, reply = _blocking(clientID, "info")
+    return rc, 0.0 if reply is None else float(reply["control_dt"])
+
+
+def simxPackFloats(floatList: list[float]) -> bytes:
+    """Floats as float32 little-endian bytes (V-REP's string signals carry them so)."""
+    return np.asarray(floatList, dtype="<f4").tobytes()
+
+
+def simxUnpackFloats(floatsPackedInString: bytes | str) -> list[float]:
+    data = floatsPackedInString
+    raw = data.encode("latin-1") if isinstance(data, str) else bytes(data)
+    return np.frombuffer(raw[: len(raw) // 4 * 4], dtype="<f4").astype(float).tolist()
 
 
 # vision sensors -------------------------------------------------------------------------------
