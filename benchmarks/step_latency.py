@@ -121,6 +121,7 @@ def main() -> None:
 
     def rounds(figures: dict[str, Callable[[], object]], idle: bool) -> None:
         for fn in figures.values():
+            time.sleep(0.01)  # past the short lease of the previous block's client
             timed(fn, 0, warmup=200)
         for _ in range(args.rounds):
             for key, fn in figures.items():
@@ -173,7 +174,9 @@ def main() -> None:
 
         coppelia = RemoteAPIClient("127.0.0.1", srv.zmq_port)
         sim = coppelia.require("sim")
+        time.sleep(0.01)
         coppelia.setStepping(True)
+        time.sleep(0.01)
 
         rounds(
             {
