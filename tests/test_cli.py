@@ -19,8 +19,14 @@ from catchsim_server.scene import SceneError, load_scene
 CLI = [sys.executable, "-m", "catchsim_server.cli"]
 
 
+def cli(*args: str) -> list[str]:
+    """The server's command line with ``args``, its ZMQ transport on a free port (the
+    default, 23000, may be taken by another server on this machine)."""
+    return [*CLI, "--zmq", f"127.0.0.1:{free_port()}", *args]
+
+
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=60)
 
 
 def test_bad_scene_names_file_field_and_reason(tmp_path: Path) -> None:
@@ -88,6 +94,20 @@ def test_busy_zenoh_port_fails_clearly() -> None:
     assert done.returncode != 0 and "cannot open zenoh" in done.stderr
 
 
+def test_busy_zmq_port_fails_clearly() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        done = run_cli("--no-http", "--no-zenoh", "--zmq", f"127.0.0.1:{port}")
+    assert done.returncode != 0 and "cannot bind ZMQ to 127.0.0.1:" in done.stderr
+
+
+def test_nothing_to_serve_fails_clearly() -> None:
+    done = run_cli("--no-http", "--no-zenoh", "--no-zmq")
+    assert done.returncode != 0 and "leave nothing to serve" in done.stderr
+
+
 def test_help_lists_the_contract_flags() -> None:
     done = run_cli("--help")
     for flag in (
@@ -98,6 +118,8 @@ def test_help_lists_the_contract_flags() -> None:
         "--mode",
         "--no-http",
         "--no-zenoh",
+        "--zmq",
+        "--no-zmq",
         "--token",
         "--seed",
     ):
@@ -134,7 +156,7 @@ def test_server_stops_on_a_signal(transports: str, sig: signal.Signals) -> None:
     http = ["--no-http"] if transports == "zenoh only" else ["--http", f"127.0.0.1:{free_port()}"]
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
-        [*CLI, "--camera", "off", "--listen", endpoint, *http],
+        cli("--camera", "off", "--listen", endpoint, *http),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -164,7 +186,7 @@ def _stderr_of_a_ready_server(*args: str, token_env: str | None = None) -> str:
     if token_env is not None:
         env["CATCHSIM_TOKEN"] = token_env
     proc = subprocess.Popen(
-        [*CLI, "--camera", "off", *args],
+        cli("--camera", "off", *args),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -187,6 +209,7 @@ def _exposing(where: str, port: int) -> list[str]:
         "http": ["--no-zenoh", "--http", f"0.0.0.0:{port}"],
         "zenoh": ["--no-http", "--listen", f"tcp/0.0.0.0:{port}"],
         "both": ["--http", f"0.0.0.0:{port}", "--listen", f"tcp/0.0.0.0:{free_port()}"],
+        "zmq": ["--no-http", "--no-zenoh", "--zmq", f"0.0.0.0:{port}"],
         "loopback": ["--http", f"127.0.0.1:{port}", "--listen", f"tcp/127.0.0.1:{free_port()}"],
     }[where]
 
@@ -197,13 +220,14 @@ def _exposing(where: str, port: int) -> list[str]:
         ("http", ["http 0.0.0.0:"]),
         ("zenoh", ["zenoh tcp/0.0.0.0:"]),
         ("both", ["http 0.0.0.0:", "zenoh tcp/0.0.0.0:"]),
+        ("zmq", ["zmq 0.0.0.0:"]),
     ],
 )
 def test_serving_beyond_loopback_without_a_token_is_refused(where: str, named: list[str]) -> None:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if k != "CATCHSIM_TOKEN"}
     done = subprocess.run(
-        [*CLI, "--camera", "off", *_exposing(where, port)],
+        cli("--camera", "off", *_exposing(where, port)),
         capture_output=True,
         text=True,
         timeout=60,
@@ -226,6 +250,7 @@ def test_serving_beyond_loopback_without_a_token_is_refused(where: str, named: l
     [
         ("http", "allow", "http 0.0.0.0:"),
         ("zenoh", "allow", "zenoh tcp/0.0.0.0:"),
+        ("zmq", "allow", "zmq 0.0.0.0:"),
         ("zenoh", "token", None),
         ("both", "token env", None),
         ("loopback", None, None),
