@@ -67,10 +67,10 @@ L_CAMERA = 10
 frames, so 10 (0.33 s) is the longest window every throw has (method.md's L = 20 is at 100 Hz)."""
 SWITCH_K_CAMERA = 6
 """Flight samples after which anticipation switches to the in-flight fit at 30 Hz, chosen on
-the validation throws (``--validation``, 100 throws, camera: k = 5, 6, 7, 8 caught 47, 49,
-44, 39; classical 46): the network's release error (~10 cm, 0.65 m/s) costs more than the
-early fit's from the sixth sample on. The 3R studies' k = 10 is 0.1 s at 100 Hz; at 30 Hz
-it is 0.33 s, half the flight, and caught 14 of 60 where k = 5 caught 29."""
+the validation throws (``--validation --trials 100 --no-ideal``, camera: k = 5, 6, 7, 8
+caught 47, 49, 44, 39; classical 46): past the sixth sample the fit knows more than the
+network (release error ~10 cm, 0.65 m/s). The 3R studies' k = 10 is 0.1 s at 100 Hz but
+0.33 s, half a flight, at 30 Hz."""
 METHODS = ("classical", "anticipation", "oracle")
 CEILINGS = ("oracle_from_L", "oracle_from_m")
 """Opt-in methods: the true flight from when anticipation (L phase-A samples) or the

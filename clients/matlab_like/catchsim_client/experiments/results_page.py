@@ -28,6 +28,7 @@ STUDIES = (
     ("clusters", "Chapter 4: clustered training sets"),
     ("static_thrower", "Chapter 4: static thrower"),
     ("catch6", "Chapter 5: the 6-DOF arm catches over the wire (xArm6, DMP, camera)"),
+    ("catch6_ceilings", "Chapter 5: perfect predictors with the real ones' timing"),
 )
 COMMANDS = (
     "catchsim experiment anticipation --out results/anticipation --cache results/cache\n"
@@ -35,6 +36,8 @@ COMMANDS = (
     "  catchsim experiment $s --out results/$s --cache results/cache --trials 300\n"
     "done\n"
     "catchsim experiment catch6 --out results/catch6 --cache results/cache\n"
+    "catchsim experiment catch6 --out results/catch6_ceilings --cache results/cache \\\n"
+    "  --no-ideal --methods oracle_from_L,oracle_from_m\n"
     "catchsim experiment results --from results --out docs"
 )
 """The commands of the run the page shows (chapter 4 on 300 catching throws per point)."""
