@@ -24,6 +24,8 @@ from catchsim_client.experiments.catch6 import (
     timing_rows,
     trial_seeds,
 )
+from catchsim_client.experiments.catch6_trial import Catch6Worker
+from catchsim_client.experiments.shards import client_opener
 from catchsim_client.experiments.tables import markdown_table
 from catchsim_server.scene import load_scene
 
@@ -35,9 +37,12 @@ def main() -> None:
     scene = load_scene(SCENE)
     methods = {"classical": ClassicalStrategy(5), "oracle": OraclePredictor()}
     seeds = trial_seeds(0, args.throws)
+    worker = Catch6Worker(methods, scene)
     with EmbeddedServer(SCENE, seed=0) as server:
         tic = time.perf_counter()
-        logs = run_server(server.zenoh_endpoint, methods, seeds, scene, "camera")
+        logs = run_server(
+            [client_opener(worker, [server.zenoh_endpoint])], list(methods), seeds, "camera"
+        )
         run = ServerRun(logs, time.perf_counter() - tic, 0.0)
     rows = timing_rows({"camera": run})
     print(f"## 6-DOF catch per control step ({cpu_name()}, {os.cpu_count()} logical cores)\n")

@@ -28,6 +28,7 @@ import math
 import os
 import platform
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,9 +38,10 @@ import yaml
 from tqdm import tqdm
 
 from catchsim_client.experiments.cache import cached_dataset, cached_training
-from catchsim_client.experiments.catch6_trial import Catch6Log
+from catchsim_client.experiments.catch6_trial import Catch6Log, Catch6Trial, Catch6Worker
 from catchsim_client.experiments.figures import legend_outside, save_figure, trial_counts
 from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.shards import add_shard_arguments
 from catchsim_client.experiments.stats import wilson_interval
 from catchsim_client.experiments.study_config import (
     StudyConfig,
@@ -50,8 +52,8 @@ from catchsim_client.experiments.study_config import (
 from catchsim_client.experiments.tables import write_table, write_trials
 
 if TYPE_CHECKING:
-    from catchsim_client.control.catch6 import Reach, Region
     from catchsim_client.control.strategies import Strategy
+    from catchsim_client.experiments.shards import Opener
     from catchsim_client.predictors.fnn import NumpyFNN
     from catchsim_server.scene import Scene
     from catchsim_server.thrower import ThrowDistribution
@@ -85,8 +87,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--connect",
         metavar="ENDPOINT",
-        help="zenoh endpoint of a running catch_6dof server (default: start one per "
-        "perception row); only that server's tracker is measured",
+        help="zenoh endpoint of a running catch_6dof server (default: start --servers "
+        "embedded ones per perception row); only that server's tracker is measured",
     )
     parser.add_argument(
         "--no-ideal", action="store_true", help="skip the ideal-tracker comparison rows"
@@ -103,6 +105,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="throw the validation block (the next base seed's throws, never the study's) "
         "to choose parameters such as --switch-k",
     )
+    add_shard_arguments(parser)
     parser.set_defaults(switch_k=None)
 
 
@@ -193,56 +196,34 @@ class ServerRun:
     logs: dict[str, list[Catch6Log]]
     wall_s: float
     startup_s: float
+    servers: int = 1
 
 
 def run_server(
-    endpoint: str,
-    methods: dict[str, Strategy],
+    openers: Sequence[Opener[Catch6Trial, Catch6Log]],
+    methods: Sequence[str],
     seeds: list[int],
-    scene: Scene,
     label: str,
 ) -> dict[str, list[Catch6Log]]:
-    """Every method on every seed over zenoh, in synchronous mode."""
-    from catchsim_client.client import Client
-    from catchsim_client.control.catch6 import Catch6Controller, demonstration_dmp, xarm6_region
-    from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
-    from catchsim_client.experiments.server_trial import ReleaseDetector
+    """Every method on every seed, sharded over the servers of ``openers``
+    (:func:`~catchsim_client.experiments.shards.gather`; the same logs for any number)."""
+    from catchsim_client.experiments.shards import describe, gather
 
-    region = xarm6_region(scene.robot.base_position)
-    idle = idle_steps(scene)
-    logs: dict[str, list[Catch6Log]] = {}
-    with Client.zenoh([endpoint]) as client:
-        client.set_synchronous(True)
-        info = client.info()
-        dt, qdot_max = float(info["control_dt"]), info["joint_max_velocity"]
-        reach, calls = server_reach(client)
-        dmp = demonstration_dmp(n_dims=len(qdot_max))
-        bar = tqdm(total=len(methods) * len(seeds), desc=f"catch6 {label}", unit="throw")
-        for name, strategy in methods.items():
-            logs[name] = []
-            for seed in seeds:
-                controller = Catch6Controller(dmp, reach, qdot_max, region, dt)
-                # at 30 Hz phase A has 12 to 21 frames, some out of view: 5 give the median
-                detector = ReleaseDetector(min_samples=5)
-                log = run_catch6_trial(client, strategy, controller, seed, idle, detector, calls)
-                logs[name].append(log)
-                bar.update()
-        bar.close()
-        count_reachable(reach, region, logs)
-        client.stop()
-    return logs
+    trials = [
+        Catch6Trial(m, s, count_reachable=i == 0) for i, m in enumerate(methods) for s in seeds
+    ]
+    bar = tqdm(total=len(trials), desc=f"catch6 {label} ({describe(openers)})", unit="throw")
+    logs = gather(trials, openers, on_result=lambda _i, _log: bar.update())
+    bar.close()
+    share_reachable(logs)
+    return {m: logs[i * len(seeds) : (i + 1) * len(seeds)] for i, m in enumerate(methods)}
 
 
-def count_reachable(reach: Reach, region: Region, logs: dict[str, list[Catch6Log]]) -> None:
-    """Set every log's ``flight_reachable``: one ``solve_ik`` round trip per throw."""
-    from catchsim_client.experiments.catch6_trial import reachable_samples
-
-    per_seed: dict[int, int] = {}
-    for method_logs in logs.values():
-        for log in method_logs:
-            if log.seed not in per_seed and log.truth is not None and len(log.q):
-                per_seed[log.seed] = reachable_samples(reach, region, log.truth, log.q[0])
-            log.flight_reachable = per_seed.get(log.seed, -1)
+def share_reachable(logs: Sequence[Catch6Log]) -> None:
+    """Give every log of a throw the reachable-sample count its first method's trial took."""
+    per_seed = {log.seed: log.flight_reachable for log in logs if log.flight_reachable >= 0}
+    for log in logs:
+        log.flight_reachable = per_seed.get(log.seed, -1)
 
 
 def trial_rows(runs: dict[str, ServerRun]) -> list[dict[str, Any]]:
@@ -459,7 +440,7 @@ def plot_success(table: list[dict[str, Any]], path: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """``catchsim experiment catch6``."""
-    from catchsim_client.embedded import EmbeddedServer
+    from catchsim_client.experiments.shards import ServerSpec, open_shards
     from catchsim_server.scene import load_scene
 
     start = time.perf_counter()
@@ -478,32 +459,27 @@ def run(args: argparse.Namespace) -> int:
     methods = {k: v for k, v in strategies(cfg, model).items() if k in chosen}
     seeds = trial_seeds(cfg.seed, n, args.validation)
 
-    # perception row -> (extra server flags, endpoint of a running server or None)
-    rows_to_run: dict[str, tuple[list[str], str | None]]
-    if args.connect is not None:
-        rows_to_run = {"connected": ([], args.connect)}
-    else:
-        rows_to_run = {"camera": ([], None)}
-        if not args.no_ideal:
-            rows_to_run["ideal"] = (["--camera", "ideal"], None)
+    # perception row -> (scene NAME or PATH, extra server flags); one connected row when
+    # the servers are the user's
     ideal_scene = write_ideal_scene(out)
+    rows_to_run: dict[str, tuple[str, tuple[str, ...]]]
+    if args.connect is not None or args.discover is not None:
+        rows_to_run = {"connected": (SCENE, ())}
+    else:
+        rows_to_run = {"camera": (SCENE, ())}
+        if not args.no_ideal:
+            rows_to_run["ideal"] = (str(ideal_scene), ("--camera", "ideal"))
+    worker = Catch6Worker(methods, scene)
     runs: dict[str, ServerRun] = {}
-    for perception, (extra, endpoint) in rows_to_run.items():
-        server, startup = None, 0.0
-        if endpoint is None:
-            tic = time.perf_counter()
-            scene_arg = str(ideal_scene) if perception == "ideal" else SCENE
-            server = EmbeddedServer(scene_arg, seed=cfg.seed, extra_args=extra).start()
+    for perception, (scene_arg, extra) in rows_to_run.items():
+        tic = time.perf_counter()
+        spec = ServerSpec(scene_arg, cfg.seed, extra)
+        with open_shards(args, spec, worker, len(methods) * n, SCENE) as openers:
             startup = time.perf_counter() - tic
-            endpoint = server.zenoh_endpoint
-            print(f"embedded server ({perception}): zenoh {endpoint}, ready in {startup:.1f} s")
-        try:
+            print(f"{perception}: {len(openers)} server(s) ready in {startup:.1f} s")
             tic = time.perf_counter()
-            logs = run_server(endpoint, methods, seeds, scene, perception)
-            runs[perception] = ServerRun(logs, time.perf_counter() - tic, startup)
-        finally:
-            if server is not None:
-                server.stop()
+            logs = run_server(openers, list(methods), seeds, perception)
+            runs[perception] = ServerRun(logs, time.perf_counter() - tic, startup, len(openers))
 
     rows = trial_rows(runs)
     write_trials(out, rows)
@@ -530,7 +506,10 @@ def run(args: argparse.Namespace) -> int:
         "camera_rate_hz": cfg.rate_hz,
         "L": cfg.L,
         "network": errors,
-        "servers": {p: {"wall_s": r.wall_s, "startup_s": r.startup_s} for p, r in runs.items()},
+        "servers": {
+            p: {"n": r.servers, "wall_s": r.wall_s, "startup_s": r.startup_s}
+            for p, r in runs.items()
+        },
         "timing": timing,
         "example": {"perception": perception, "method": name, "trial": i, "seed": log.seed},
         "wall_s": time.perf_counter() - start,

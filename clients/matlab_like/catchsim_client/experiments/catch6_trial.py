@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +47,9 @@ from catchsim_client.experiments.server_trial import (
     start_throw,
 )
 from catchsim_client.predictors.parabola import Parabola
+
+if TYPE_CHECKING:
+    from catchsim_server.scene import Scene
 
 IK_TOLERANCE = 0.01
 """m: a target counts as reachable when the catch-zone centre gets within 1 cm of it,
@@ -285,3 +290,57 @@ def _ee_target(position: NDArray[np.float64], controller: Catch6Controller) -> d
         v = controller.target.ball_velocity
         target["approach"] = [float(c) for c in v / max(float(np.linalg.norm(v)), 1e-9)]
     return target
+
+
+class Catch6Trial(NamedTuple):
+    """One trial of the study: ``method`` on the throw of reset seed ``seed``; with
+    ``count_reachable`` the trial also counts the true flight's reachable samples (one per
+    throw: the first method's trial of each seed)."""
+
+    method: str
+    seed: int
+    count_reachable: bool = False
+
+
+@dataclass
+class Catch6Worker:
+    """The 6-DOF study on one server (a :data:`~catchsim_client.experiments.shards.TrialWorker`).
+
+    Each trial gets a fresh controller and release detector; the strategies keep nothing
+    between calls, so a trial's result depends on its method and seed only.
+
+    Parameters
+    ----------
+    methods : dict of str to Strategy
+    scene : Scene
+        The ``catch_6dof`` scene (robot base, camera rate, control step).
+    """
+
+    methods: dict[str, Strategy]
+    scene: Scene
+
+    @contextmanager
+    def __call__(self, client: Client) -> Iterator[Callable[[Catch6Trial], Catch6Log]]:
+        from catchsim_client.control.catch6 import demonstration_dmp, xarm6_region
+        from catchsim_client.experiments.catch6 import idle_steps
+
+        region = xarm6_region(self.scene.robot.base_position)
+        idle = idle_steps(self.scene)
+        client.set_synchronous(True)
+        info = client.info()
+        dt, qdot_max = float(info["control_dt"]), info["joint_max_velocity"]
+        reach, calls = server_reach(client)
+        dmp = demonstration_dmp(n_dims=len(qdot_max))
+
+        def run(trial: Catch6Trial) -> Catch6Log:
+            controller = Catch6Controller(dmp, reach, qdot_max, region, dt)
+            # at 30 Hz phase A has 12 to 21 frames, some out of view: 5 give the median
+            detector = ReleaseDetector(min_samples=5)
+            strategy = self.methods[trial.method]
+            log = run_catch6_trial(client, strategy, controller, trial.seed, idle, detector, calls)
+            if trial.count_reachable and log.truth is not None and len(log.q):
+                log.flight_reachable = reachable_samples(reach, region, log.truth, log.q[0])
+            return log
+
+        yield run
+        client.stop()

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -34,7 +35,8 @@ from tqdm import tqdm
 from catchsim_client.experiments.cache import cached_dataset, cached_training
 from catchsim_client.experiments.figures import save_figure
 from catchsim_client.experiments.kinematic_trials import FNNRelease, simulate
-from catchsim_client.experiments.server_trial import TrialLog
+from catchsim_client.experiments.server_trial import ServerTrial, ServerTrialWorker, TrialLog
+from catchsim_client.experiments.shards import add_shard_arguments
 from catchsim_client.experiments.stats import wilson_interval
 from catchsim_client.experiments.study import standard_strategies
 from catchsim_client.experiments.study_config import (
@@ -49,6 +51,7 @@ from catchsim_client.experiments.tables import write_table, write_trials
 
 if TYPE_CHECKING:
     from catchsim_client.control.strategies import Strategy
+    from catchsim_client.experiments.shards import Opener
     from catchsim_client.predictors.fnn import NumpyFNN
     from catchsim_server.thrower import ThrowDistribution
 
@@ -73,7 +76,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--connect",
         metavar="ENDPOINT",
-        help=f"zenoh endpoint of a running catch_3r server (default: start one with {SCENE_FILE})",
+        help=f"zenoh endpoint of a running catch_3r server (default: start --servers embedded "
+        f"ones with {SCENE_FILE})",
     )
     parser.add_argument(
         "--command",
@@ -81,6 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="velocity",
         help="joint targets sent each step (default: velocity)",
     )
+    add_shard_arguments(parser)
 
 
 def trial_seeds(seed: int, n: int) -> list[int]:
@@ -162,35 +167,17 @@ def kinematic_success(
 
 
 def run_server(
-    endpoint: str,
-    methods: dict[str, Strategy],
-    seeds: list[int],
-    cfg: StudyConfig,
-    command: str,
+    openers: Sequence[Opener[ServerTrial, TrialLog]], methods: Sequence[str], seeds: list[int]
 ) -> dict[str, list[TrialLog]]:
-    """Every method on every seed, over zenoh, in synchronous mode."""
-    from catchsim_client.client import Client
-    from catchsim_client.control.arm3r import Arm3R
-    from catchsim_client.control.ik import STOP_TOLERANCE
-    from catchsim_client.experiments.server_trial import run_server_trial
+    """Every method on every seed, sharded over the servers of ``openers``
+    (:func:`~catchsim_client.experiments.shards.gather`; the same logs for any number)."""
+    from catchsim_client.experiments.shards import describe, gather
 
-    arm = Arm3R()
-    logs: dict[str, list[TrialLog]] = {}
-    with Client.zenoh([endpoint]) as client:
-        client.set_synchronous(True)
-        dt = float(client.info()["control_dt"])
-        bar = tqdm(total=len(methods) * len(seeds), desc="server trials", unit="trial")
-        for name, strategy in methods.items():
-            logs[name] = []
-            for seed in seeds:
-                log = run_server_trial(
-                    client, strategy, seed, arm, cfg.qdot_max, STOP_TOLERANCE, command, dt
-                )
-                logs[name].append(log)
-                bar.update()
-        bar.close()
-        client.stop()
-    return logs
+    trials = [ServerTrial(m, s) for m in methods for s in seeds]
+    bar = tqdm(total=len(trials), desc=f"server trials ({describe(openers)})", unit="trial")
+    logs = gather(trials, openers, on_result=lambda _i, _log: bar.update())
+    bar.close()
+    return {m: logs[i * len(seeds) : (i + 1) * len(seeds)] for i, m in enumerate(methods)}
 
 
 def deflected(log: TrialLog, ball_radius: float = 0.035) -> bool:
@@ -309,7 +296,7 @@ def timing(logs: dict[str, list[TrialLog]]) -> dict[str, float]:
 
 def run(args: argparse.Namespace) -> int:
     """``catchsim experiment server_catch``."""
-    from catchsim_client.embedded import EmbeddedServer
+    from catchsim_client.experiments.shards import ServerSpec, open_shards
     from catchsim_server.scene import load_scene
 
     start = time.perf_counter()
@@ -324,18 +311,13 @@ def run(args: argparse.Namespace) -> int:
     methods = strategies(cfg, models)
     seeds = trial_seeds(cfg.seed, n)
 
-    server, endpoint, startup = None, args.connect, 0.0
-    if endpoint is None:
-        tic = time.perf_counter()
-        server = EmbeddedServer(str(scene), seed=cfg.seed).start()
+    worker = ServerTrialWorker(methods, cfg.qdot_max, args.command)
+    tic = time.perf_counter()
+    spec = ServerSpec(str(scene), cfg.seed)
+    with open_shards(args, spec, worker, len(methods) * n, SCENE) as openers:
         startup = time.perf_counter() - tic
-        endpoint = server.zenoh_endpoint
-        print(f"embedded server ({scene.name}): zenoh {endpoint}, ready in {startup:.1f} s")
-    try:
-        logs = run_server(endpoint, methods, seeds, cfg, args.command)
-    finally:
-        if server is not None:
-            server.stop()
+        print(f"{len(openers)} server(s) ({scene.name}) ready in {startup:.1f} s")
+        logs = run_server(openers, list(methods), seeds)
     kinematic = kinematic_success(seeds, dist, cfg, methods)
 
     rows = trial_rows(logs, kinematic)
@@ -358,6 +340,7 @@ def run(args: argparse.Namespace) -> int:
         "command": args.command,
         "scene": str(scene),
         "connect": args.connect,
+        "servers": len(openers),
         "server_startup_s": startup,
         "timing": timing(logs),
         "networks": errors,

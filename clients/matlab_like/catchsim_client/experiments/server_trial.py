@@ -19,9 +19,10 @@ clock: ``t = 0`` at the ``throw`` command.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -393,3 +394,44 @@ def record_events(log: TrialLog, events: Sequence[dict[str, Any]], t_start: floa
             log.event_position = np.asarray(event["position"], dtype=float)
             return True
     return False
+
+
+class ServerTrial(NamedTuple):
+    """One trial of the 3R study: ``method`` on the throw of reset seed ``seed``."""
+
+    method: str
+    seed: int
+
+
+@dataclass
+class ServerTrialWorker:
+    """The 3R study on one server (a :data:`~catchsim_client.experiments.shards.TrialWorker`).
+
+    Parameters
+    ----------
+    methods : dict of str to Strategy
+        Stateless: a trial's result depends on its method and seed only.
+    qdot_max : float, rad/s
+    command : {"velocity", "position"}
+    """
+
+    methods: dict[str, Strategy]
+    qdot_max: float
+    command: str = "velocity"
+
+    @contextmanager
+    def __call__(self, client: Client) -> Iterator[Callable[[ServerTrial], TrialLog]]:
+        from catchsim_client.control.ik import STOP_TOLERANCE
+
+        arm = Arm3R()
+        client.set_synchronous(True)
+        dt = float(client.info()["control_dt"])
+
+        def run(trial: ServerTrial) -> TrialLog:
+            strategy = self.methods[trial.method]
+            return run_server_trial(
+                client, strategy, trial.seed, arm, self.qdot_max, STOP_TOLERANCE, self.command, dt
+            )
+
+        yield run
+        client.stop()
