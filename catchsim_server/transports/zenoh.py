@@ -5,7 +5,9 @@
 * ``catchsim/<scene>/state``: the per-step state, published every control step while a
   subscriber matches (dropped, not queued, under congestion: latest state wins);
 * ``catchsim/<scene>/tracker``: each tracker sample as it is produced (blocking congestion
-  control, since samples must not be lost).
+  control, since samples must not be lost);
+* the liveliness token ``catchsim/<scene>/<zenoh id>/alive`` while it serves, by which
+  clients find the servers of a zenoh network (``catchsim servers``).
 
 Call metadata travels in the query attachment as JSON: ``{"token": ..., "client": ...}``.
 One queryable on ``catchsim/<scene>/cmd/*`` queues queries in a channel that the service
@@ -29,6 +31,7 @@ import zenoh
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import REGISTRY, CallMeta, prepare
 from catchsim_server.service_loop import ServiceLoop
+from catchsim_server.transports.zenoh_config import liveliness_key
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +115,9 @@ class ZenohTransport:
         service.sinks.append(self.state_sink)
         service.sample_listeners.append(self._publish_sample)
         runner.add_source(self)
+        self._alive = session.liveliness().declare_token(
+            liveliness_key(service.scene.id, str(session.zid()))
+        )
 
     def _publish_sample(self, sample: dict[str, Any]) -> None:
         if self._tracker.matching_status.matching:  # type: ignore[attr-defined]
@@ -164,6 +170,7 @@ class ZenohTransport:
     def close(self) -> None:
         """Stop serving and undeclare the transport's entities (loop thread; the session
         stays open)."""
+        self._alive.undeclare()
         if self.state_sink in self.service.sinks:
             self.service.sinks.remove(self.state_sink)
         if self._publish_sample in self.service.sample_listeners:

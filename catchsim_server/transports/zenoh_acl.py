@@ -6,7 +6,9 @@ AUTH_USER`, only the messages its role needs, on its own key space ``catchsim/<s
 
 * in: queries (the commands, and the scene discovery query ``catchsim/*/cmd/info``) and
   subscriber declarations (the state and tracker streams);
-* out: publications (state, tracker samples), replies, and its queryable's declaration.
+* out: publications (state, tracker samples), replies, its queryable's declaration and its
+  liveliness token ``catchsim/<scene>/<zenoh id>/alive`` (a session's liveliness query for
+  it is answered from the token declarations it has received, so no ingress rule is needed).
 
 Everything else is dropped: publications, queryables, replies and liveliness arriving at
 the server, queries outside its commands (``**``, ``catchsim/**``, another scene's keys),
@@ -56,7 +58,7 @@ def server_access_control(prefix: str) -> dict[str, Any]:
             },
             {
                 "id": "server-out",
-                "messages": ["put", "reply", "declare_queryable"],
+                "messages": ["put", "reply", "declare_queryable", "liveliness_token"],
                 "flows": ["egress"],
                 "permission": "allow",
                 "key_exprs": [space],

@@ -25,6 +25,22 @@ import zenoh
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 AUTH_USER = "catchsim"
 """The zenoh user name every session of a token-protected deployment presents."""
+LIVELINESS_QUERY = "catchsim/*/*/alive"
+"""The liveliness tokens of every catchsim server (:func:`liveliness_key`)."""
+
+
+def liveliness_key(scene_id: str, zid: str) -> str:
+    """``catchsim/<scene>/<zenoh id>/alive``: the liveliness token a server declares while it
+    serves, inside its own key space (so a token-protected server's access rules admit it)."""
+    return f"catchsim/{scene_id}/{zid}/alive"
+
+
+def parse_liveliness_key(key: str) -> tuple[str, str] | None:
+    """``(scene id, zenoh id)`` of a :func:`liveliness_key`; None for any other key."""
+    parts = key.split("/")
+    if len(parts) != 4 or parts[0] != "catchsim" or parts[3] != "alive":
+        return None
+    return parts[1], parts[2]
 
 
 def check_token(token: str) -> None:

@@ -92,11 +92,13 @@ def cached_training(
     L: int,
     sweep: dict[str, Any],
     workers: int = 2,
+    ray: str | None = None,
 ) -> Training:
     """:func:`~catchsim_client.predictors.mccv.run_mccv`, stored under ``cache/models/<hash>``.
 
     The key holds the hashes of both data sets, of the trainer's source, the archetype, L
-    and the sweep options.
+    and the sweep options; not where it trains (``workers`` processes, or Ray tasks at the
+    address ``ray``), which does not change the result.
     """
     from catchsim_client.predictors.mccv import data_hash
 
@@ -118,7 +120,7 @@ def cached_training(
 
     # Worker processes split the two cores; results do not depend on the split.
     result = run_mccv(
-        X_cv, Y_cv, X_t, Y_t, archetype=archetype, workers=workers, threads=1, **sweep
+        X_cv, Y_cv, X_t, Y_t, archetype=archetype, workers=workers, threads=1, ray=ray, **sweep
     )
     folder.mkdir(parents=True, exist_ok=True)
     save_model(folder / "model.npz", result.best_model)

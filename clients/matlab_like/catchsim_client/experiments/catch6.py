@@ -143,9 +143,10 @@ def study_config(args: argparse.Namespace, scene: Scene) -> StudyConfig:
 
 
 def train_model(
-    cfg: StudyConfig, cache: Path, dist: ThrowDistribution
+    cfg: StudyConfig, cache: Path, dist: ThrowDistribution, ray: str | None = None
 ) -> tuple[NumpyFNN, dict[str, Any]]:
-    """The two-network FNN on this thrower at the camera rate, line-fit velocities (cached)."""
+    """The two-network FNN on this thrower at the camera rate, line-fit velocities (cached;
+    trained on the Ray cluster at ``ray`` if given)."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
@@ -160,6 +161,7 @@ def train_model(
         cfg.L,
         cfg.sweep(),
         cfg.train_workers,
+        ray,
     )
     return t.model, {"best_layout": t.best_layout, **t.test_errors}
 
@@ -455,7 +457,7 @@ def run(args: argparse.Namespace) -> int:
             f"--methods: unknown {unknown or 'empty list'}; choose from {METHODS + CEILINGS}"
         )
     write_config(cfg, scene.throws, f"scenes/{SCENE}.yaml", out)
-    model, errors = train_model(cfg, cache, scene.throws)
+    model, errors = train_model(cfg, cache, scene.throws, args.ray)
     methods = {k: v for k, v in strategies(cfg, model).items() if k in chosen}
     seeds = trial_seeds(cfg.seed, n, args.validation)
 

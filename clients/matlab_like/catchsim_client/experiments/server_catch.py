@@ -109,9 +109,10 @@ def write_scene(out: Path) -> Path:
 
 
 def train_models(
-    cfg: StudyConfig, cache: Path, dist: ThrowDistribution
+    cfg: StudyConfig, cache: Path, dist: ThrowDistribution, ray: str | None = None
 ) -> tuple[dict[str, NumpyFNN], dict[str, Any]]:
-    """The two-network FNNs on noisy-truth and on line-fit velocities (cached), and errors."""
+    """The two-network FNNs on noisy-truth and on line-fit velocities (cached; trained on
+    the Ray cluster at ``ray`` if given), and errors."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
@@ -124,7 +125,9 @@ def train_models(
     models, errors = {}, {}
     for name, (train, held_out) in data.items():
         print(f"two-network FNN for {name} (cached under {cache})")
-        t = cached_training(cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers)
+        t = cached_training(
+            cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers, ray
+        )
         models[name] = t.model
         errors[name] = {"best_layout": t.best_layout, **t.test_errors}
     return models, errors
@@ -307,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
     dist = load_scene(scene).throws
     train_dist, source = throw_distribution()
     write_config(cfg, dist, str(scene), out)
-    models, errors = train_models(cfg, cache, train_dist)
+    models, errors = train_models(cfg, cache, train_dist, args.ray)
     methods = strategies(cfg, models)
     seeds = trial_seeds(cfg.seed, n)
 

@@ -325,7 +325,7 @@ def open_shards(
     if getattr(args, "connect", None):
         yield [client_opener(worker, [args.connect], token=token)]
     elif getattr(args, "discover", None):
-        from catchsim_client.experiments.discovery import discover_servers, study_servers
+        from catchsim_client.discovery import discover_servers, study_servers
 
         found = study_servers(discover_servers([args.discover], token=token), scene_id)
         print(f"discovered {len(found)} {scene_id} servers via {args.discover}")

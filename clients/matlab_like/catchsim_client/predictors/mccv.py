@@ -155,9 +155,16 @@ def _train_task(init: dict[str, NDArray], data: Data, options: dict, threads: in
 
 
 def _train_all(
-    tasks: list[tuple[dict[str, NDArray], Data]], options: dict, workers: int, threads: int
+    tasks: list[tuple[dict[str, NDArray], Data]],
+    options: dict,
+    workers: int,
+    threads: int,
+    ray_address: str | None = None,
 ) -> list[TrainResult]:
-    """Train every layout batch ``(initial weights, data)``, here or in ``workers`` processes."""
+    """Train every layout batch ``(initial weights, data)``: here, in ``workers`` processes,
+    or as Ray tasks (one per batch) when ``ray_address`` is given."""
+    if ray_address is not None:
+        return _train_on_ray(tasks, options, threads, ray_address)
     if workers <= 1:
         return [_train_task(init, data, options, threads) for init, data in tasks]
     # The widest layouts go first so the last batches to finish are the cheap ones.
@@ -166,6 +173,31 @@ def _train_all(
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         futures = {i: pool.submit(_train_task, *tasks[i], options, threads) for i in order}
         return [futures[i].result() for i in range(len(tasks))]
+
+
+def _train_on_ray(
+    tasks: list[tuple[dict[str, NDArray], Data]], options: dict, threads: int, address: str
+) -> list[TrainResult]:
+    """One Ray task per layout batch, each given ``threads`` CPUs; the same function and
+    inputs as a pool process gets, so the same results."""
+    try:
+        import ray
+    except ImportError:
+        raise SystemExit("--ray needs Ray: pip install 'catchsim[cluster]'") from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(
+            address=None if address == "local" else address,
+            include_dashboard=False,
+            log_to_driver=False,
+        )
+    try:
+        remote = ray.remote(num_cpus=threads)(_train_task)
+        refs = [remote.remote(init, data, options, threads) for init, data in tasks]
+        return list(ray.get(refs))
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def run_mccv(
@@ -185,6 +217,7 @@ def run_mccv(
     threads: int | None = None,
     layouts_per_batch: int = 1,
     workers: int = 1,
+    ray: str | None = None,
 ) -> MCCVResult:
     """Monte Carlo cross-validation sweep of one archetype.
 
@@ -216,6 +249,10 @@ def run_mccv(
     workers : int
         Processes training layout batches side by side, each with ``threads`` threads;
         1 trains in this process.
+    ray : str, optional
+        Train the layout batches as Ray tasks instead (one per batch, ``threads`` CPUs
+        each) on the cluster at this address (``auto``, ``local`` or ``ray://...``; needs
+        the ``cluster`` extra); ``workers`` is then unused. Same results as the pool.
     """
     arch = ARCHETYPES[archetype]
     neurons = np.array(sorted(set(neurons)), dtype=np.int64)
@@ -256,7 +293,7 @@ def run_mccv(
     options = {"max_iter": max_iter, "patience": patience, "optimizer": optimizer}
     start = time.perf_counter()
     for (first, per_net, outs), result in zip(
-        groups, _train_all(tasks, options, workers, threads), strict=True
+        groups, _train_all(tasks, options, workers, threads, ray), strict=True
     ):
         for b in range(len(per_net)):
             g, rest = divmod(b, S * folds)
