@@ -10,7 +10,7 @@
 # Results land in results/anticipation/, results/server_catch/ and results/catch6/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$root/scripts/setup.sh"
+bash "$root/scripts/setup.sh" learn
 cd "$root"
 "$root/.venv/bin/catchsim" experiment anticipation --quick --out results/anticipation "$@"
 "$root/.venv/bin/catchsim" experiment server_catch --quick --out results/server_catch "$@"

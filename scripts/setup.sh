@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Creates .venv (Python 3.11) and installs catchsim with the learning, dev and cluster (Ray:
-# its tests run in the suite; ~80 MB wheel, ~25 s to install) extras.
-# Sourced by main.sh and test.sh; safe to run again (pip skips what is already there).
+# Creates .venv (Python 3.11) and installs catchsim with the extras given as the first
+# argument, by default learn,dev,cluster (the test suite's: Ray's tests run in it, ~80 MB
+# wheel, ~25 s to install); main.sh asks for learn only, since the headline run needs no Ray.
+# Run by main.sh and test.sh; safe to run again (pip skips what is already there).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 py="${PYTHON:-}"
@@ -17,4 +18,4 @@ if [ ! -x "$root/.venv/bin/python" ]; then
     "$py" -m venv "$root/.venv"
 fi
 "$root/.venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    -c "$root/constraints.txt" -e "$root[learn,dev,cluster]"
+    -c "$root/constraints.txt" -e "$root[${1:-learn,dev,cluster}]"
