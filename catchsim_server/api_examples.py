@@ -95,16 +95,16 @@ EXAMPLES: dict[str, Examples] = {
             "physics_dt": 0.0025,
             "control_dt": 0.01,
             "objects": [
-                {"name": "floor", "handle": 16, "type": "body"},
-                {"name": "xarm6", "handle": 17, "type": "body"},
+                {"name": "floor", "handle": 16, "type": "body", "parent": None},
+                {"name": "xarm6", "handle": 17, "type": "body", "parent": None},
                 *(
-                    {"name": f"joint{i + 1}", "handle": h, "type": "joint"}
+                    {"name": f"joint{i + 1}", "handle": h, "type": "joint", "parent": h - 1}
                     for i, h in enumerate(JOINTS)
                 ),
-                {"name": "end_effector", "handle": 24, "type": "link"},
-                {"name": "ball", "handle": BALL, "type": "body"},
-                {"name": "hand", "handle": 26, "type": "body"},
-                {"name": "depth_camera", "handle": 27, "type": "camera"},
+                {"name": "end_effector", "handle": 24, "type": "link", "parent": JOINTS[-1]},
+                {"name": "ball", "handle": BALL, "type": "body", "parent": None},
+                {"name": "hand", "handle": 26, "type": "body", "parent": None},
+                {"name": "depth_camera", "handle": 27, "type": "camera", "parent": None},
             ],
             "joint_handles": JOINTS,
             "joint_lower": [-6.2832, -2.059, -3.927, -6.2832, -1.693, -6.2832],
@@ -203,7 +203,12 @@ EXAMPLES: dict[str, Examples] = {
     ),
     "get_joint_state": Examples(
         {"two joints": {"handles": JOINTS[:2]}, "all joints": {}},
-        {"handles": JOINTS[:2], "positions": [0.2, -0.3], "velocities": [0.0, 0.0]},
+        {
+            "handles": JOINTS[:2],
+            "positions": [0.2, -0.3],
+            "velocities": [0.0, 0.0],
+            "efforts": [0.0, -12.3841],
+        },
         {"not_found": CommandError("not_found", "no object with handle 99", "handles.0")},
     ),
     "set_joint_targets": Examples(
@@ -301,6 +306,7 @@ EXAMPLES: dict[str, Examples] = {
             "height": 120,
             "time": 0.0,
             "step": 0,
+            "rate_hz": 30.0,
             "rgb": "iVBORw0KGgoAAAANSUhEUgAAAKAAAAB4CAIAAAD6...",
             "depth": None,
             "near": 0.4,
@@ -346,6 +352,46 @@ EXAMPLES: dict[str, Examples] = {
             "permission_denied": CommandError(
                 "permission_denied", "scene catch_6dof does not allow privileged reads"
             )
+        },
+    ),
+    "add_log": Examples(
+        {"a note": {"message": "throw 3: aiming at x = 0.45 m"}},
+        {"logged": True},
+    ),
+    "batch": Examples(
+        {
+            "two joint targets and a signal": {
+                "commands": [
+                    {
+                        "command": "set_joint_targets",
+                        "request": {"handles": [JOINTS[0]], "positions": [0.2]},
+                    },
+                    {
+                        "command": "set_joint_targets",
+                        "request": {"handles": [JOINTS[1]], "positions": [-0.3]},
+                    },
+                    {"command": "set_signal", "request": {"name": "phase", "value": 2}},
+                ]
+            }
+        },
+        {
+            "replies": [
+                {"handles": [JOINTS[0]], "positions": [0.2], "velocities": None},
+                {"handles": [JOINTS[1]], "positions": [-0.3], "velocities": None},
+                {"name": "phase", "value": 2, "cleared": None},
+            ]
+        },
+        {
+            "not_found": CommandError(
+                "not_found",
+                "commands.1 (set_joint_targets): no object with handle 99",
+                "commands.1.request.handles.0",
+            ),
+            "failed_precondition": CommandError(
+                "failed_precondition",
+                "commands.2 (set_signal): at most 1024 signals",
+                "commands.2.request.name",
+            ),
         },
     ),
 }

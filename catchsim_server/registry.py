@@ -13,6 +13,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TypeVar, cast
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
 
@@ -56,6 +57,11 @@ Handler = Callable[..., BaseModel]
 need the caller's client id (the lease's own commands); the service is a
 :class:`~catchsim_server.service.Service`."""
 
+Planner = Callable[..., Callable[[], BaseModel]]
+"""``planner(service, request)``: checks the whole request, raising
+:class:`~catchsim_server.errors.CommandError` if it is refused, and changes nothing; returns
+the change itself, a call that cannot be refused. Batchable commands are written so."""
+
 
 @dataclass(frozen=True)
 class Command:
@@ -63,7 +69,8 @@ class Command:
 
     ``control`` commands change the simulation and need the control lease. ``safe``
     commands change nothing at all (HTTP's safe methods): every non-control command but
-    those that change other state, such as ``release_control`` (the lease).
+    those that change other state, such as ``release_control`` (the lease). ``plan`` is set
+    for the commands a ``batch`` may hold: their check, apart from their change.
     """
 
     name: str
@@ -75,6 +82,7 @@ class Command:
     summary: str
     description: str
     takes_caller: bool
+    plan: Planner | None = None
 
     @property
     def body_required(self) -> bool:
@@ -89,6 +97,8 @@ class Command:
 
 REGISTRY: dict[str, Command] = {}
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
 
 def command(
     name: str,
@@ -97,37 +107,50 @@ def command(
     *,
     control: bool = False,
     safe: bool | None = None,
-) -> Callable[[Handler], Handler]:
+    batchable: bool = False,
+) -> Callable[[_F], _F]:
     """Register ``handler`` under ``name``; its docstring's first line is the summary, the
     rest the description.
 
     ``safe`` defaults to ``not control``; pass ``safe=False`` for a non-control command that
-    still changes something. A control command is never safe.
+    still changes something. A control command is never safe. With ``batchable`` the
+    decorated function is a :data:`Planner`, and the command's handler runs its plan at once.
     """
     is_safe = not control if safe is None else safe
     if control and is_safe:
         raise ValueError(f"command '{name}': a control command changes the simulation")
 
-    def register(handler: Handler) -> Handler:
+    def register(handler: _F) -> _F:
         if name in REGISTRY:
             raise ValueError(f"command '{name}' registered twice")
         doc = inspect.cleandoc(handler.__doc__ or "")
         summary, _, description = doc.partition("\n")
         takes_caller = "caller" in inspect.signature(handler).parameters
+        if batchable and takes_caller:
+            raise ValueError(f"command '{name}': a batchable command cannot take the caller")
+        plan = cast(Planner, handler) if batchable else None
         REGISTRY[name] = Command(
             name,
             request,
             response,
-            handler,
+            _planned(plan) if plan is not None else handler,
             control,
             is_safe,
             summary,
             description.strip(),
             takes_caller,
+            plan,
         )
         return handler
 
     return register
+
+
+def _planned(plan: Planner) -> Handler:
+    def run(service: object, request: Request) -> BaseModel:
+        return plan(service, request)()
+
+    return run
 
 
 @dataclass(frozen=True)

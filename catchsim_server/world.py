@@ -283,6 +283,27 @@ class World:
         """The object with ``handle``, or None."""
         return self._by_handle.get(handle)
 
+    def parent(self, handle: int) -> int | None:
+        """Handle of the object that ``handle`` hangs from, or None at the scene root.
+
+        A joint's or link's parent is the nearest controlled joint up the robot's chain
+        (PyBullet's joint j moves link j), else the robot's base; bodies and the camera are
+        at the root.
+        """
+        obj = self._by_handle[handle]
+        if obj.index < 0:
+            return None
+        joints = {o.index: o.handle for o in self._objects.values() if o.type == "joint"}
+        cid = self._cid
+        link = pb.getJointInfo(obj.body, obj.index, physicsClientId=cid)[16]
+        if obj.type == "link":
+            link = obj.index
+        while link >= 0 and link not in joints:
+            link = pb.getJointInfo(obj.body, link, physicsClientId=cid)[16]
+        if link >= 0:
+            return joints[link]
+        return next(o.handle for o in self._objects.values() if o.body == obj.body and o.index < 0)
+
     def joint_slot(self, handle: int) -> int | None:
         """Position of a controlled joint's handle in :attr:`joint_handles`, or None."""
         return self._handle_slot.get(handle)
@@ -333,6 +354,12 @@ class World:
             np.array([s[0] for s in states]),
             np.array([s[1] for s in states]),
         )
+
+    def joint_efforts(self) -> np.ndarray:
+        """Torques (N m) the controlled joints' motors applied in the last physics step,
+        shape (n,)."""
+        states = pb.getJointStates(self.robot, self._joint_index, physicsClientId=self._cid)
+        return np.array([s[3] for s in states])
 
     def set_joint_targets(
         self,

@@ -19,4 +19,6 @@ from catchsim_server.commands import ik  # noqa: F401
 from catchsim_server.commands import signals  # noqa: F401
 from catchsim_server.commands import lease  # noqa: F401
 from catchsim_server.commands import perception  # noqa: F401
+from catchsim_server.commands import log  # noqa: F401
+from catchsim_server.commands import batch  # noqa: F401
 # isort: on

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Annotated
 
 from pydantic import Field, model_validator
@@ -27,17 +28,25 @@ class JointStateRequest(Request):
     )
 
 
-@command("get_joint_state", JointStateRequest, Joints)
-def get_joint_state(s: Service, req: JointStateRequest) -> Joints:
-    """Positions (rad) and velocities (rad/s) of controlled joints."""
+class JointStateResponse(Joints):
+    efforts: list[float] = Field(
+        description="torque each joint's motor applied in the last physics step, N m"
+    )
+
+
+@command("get_joint_state", JointStateRequest, JointStateResponse)
+def get_joint_state(s: Service, req: JointStateRequest) -> JointStateResponse:
+    """Positions (rad), velocities (rad/s) and motor torques (N m) of controlled joints."""
     joints = s.joints()
+    efforts = s.world.joint_efforts().tolist()
     if req.handles is None:
-        return Joints(**joints)
+        return JointStateResponse(**joints, efforts=efforts)
     slots = s.joint_slots(req.handles, "handles")
-    return Joints(
+    return JointStateResponse(
         handles=list(req.handles),
         positions=[joints["positions"][k] for k in slots],
         velocities=[joints["velocities"][k] for k in slots],
+        efforts=[efforts[k] for k in slots],
     )
 
 
@@ -47,12 +56,16 @@ class TargetsResponse(Response):
     velocities: list[float] | None = Field(None, description="applied targets after clipping")
 
 
-@command("set_joint_targets", JointTargets, TargetsResponse, control=True)
-def set_joint_targets(s: Service, req: JointTargets) -> TargetsResponse:
+@command("set_joint_targets", JointTargets, TargetsResponse, control=True, batchable=True)
+def set_joint_targets(s: Service, req: JointTargets) -> Callable[[], TargetsResponse]:
     """Position or velocity targets of controlled joints, clipped to their limits."""
     command_ = joint_command(s, req, "")
-    applied = s.set_joint_targets(command_).tolist()
-    return TargetsResponse(handles=req.handles, **{command_.kind: applied})
+
+    def apply() -> TargetsResponse:
+        applied = s.set_joint_targets(command_).tolist()
+        return TargetsResponse(handles=req.handles, **{command_.kind: applied})
+
+    return apply
 
 
 class JointPositions(Request):
@@ -68,8 +81,8 @@ class JointPositions(Request):
         return self
 
 
-@command("set_joint_positions", JointPositions, TargetsResponse, control=True)
-def set_joint_positions(s: Service, req: JointPositions) -> TargetsResponse:
+@command("set_joint_positions", JointPositions, TargetsResponse, control=True, batchable=True)
+def set_joint_positions(s: Service, req: JointPositions) -> Callable[[], TargetsResponse]:
     """Teleport controlled joints to positions at rest, clipped to their limits.
 
     The joints' motors are given the same positions as targets, so they hold them (V-REP's
@@ -77,5 +90,9 @@ def set_joint_positions(s: Service, req: JointPositions) -> TargetsResponse:
     """
     slots = s.joint_slots(req.handles, "handles")
     values = bounded(req.positions, MAX_SPEED, "positions", "rad")
-    applied = s.set_joint_positions(JointCommand(slots, values, "positions")).tolist()
-    return TargetsResponse(handles=req.handles, positions=applied)
+
+    def apply() -> TargetsResponse:
+        applied = s.set_joint_positions(JointCommand(slots, values, "positions")).tolist()
+        return TargetsResponse(handles=req.handles, positions=applied)
+
+    return apply

@@ -41,6 +41,10 @@ class ObjectInfo(BaseModel):
     name: str
     handle: int
     type: Literal["body", "joint", "link", "camera"]
+    parent: int | None = Field(
+        description="handle of the object this one hangs from (the nearest controlled joint "
+        "up the robot's chain, else the robot's base); null at the scene root"
+    )
 
 
 class Status(Response):

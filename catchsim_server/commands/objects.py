@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -52,23 +53,28 @@ class SetPoseRequest(Request):
     orientation: Quat | None = Field(None, description="(x, y, z, w); kept if omitted")
 
 
-@command("set_object_pose", SetPoseRequest, Pose, control=True)
-def set_object_pose(s: Service, req: SetPoseRequest) -> Pose:
+@command("set_object_pose", SetPoseRequest, Pose, control=True, batchable=True)
+def set_object_pose(s: Service, req: SetPoseRequest) -> Callable[[], Pose]:
     """Teleport a free body (the ball or the hand); the ball is then left to physics."""
     movable_object(s, req.handle)
     pos = bounded(req.position, MAX_COORD, "position", "m")
-    if req.orientation is None:
-        orn = s.world.pose(req.handle)[1]
-    else:
-        orn = np.asarray(req.orientation, dtype=float)
-        norm = float(np.linalg.norm(orn))
+    given = None
+    if req.orientation is not None:
+        given = np.asarray(req.orientation, dtype=float)
+        norm = float(np.linalg.norm(given))
         if not 1e-6 < norm < 1e6:
             raise CommandError(
                 "invalid_argument", "orientation must be a non-zero quaternion", "orientation"
             )
-        orn = orn / norm
-    s.set_object_pose(req.handle, pos, orn)
-    return _pose(s, req.handle)
+        given = given / norm
+
+    def apply() -> Pose:
+        # read when applied: in a batch, an earlier entry may have turned the body
+        orn = s.world.pose(req.handle)[1] if given is None else given
+        s.set_object_pose(req.handle, pos, orn)
+        return _pose(s, req.handle)
+
+    return apply
 
 
 @command("get_object_velocity", HandleRequest, Twist)
@@ -84,11 +90,15 @@ class SetTwistRequest(Request):
     angular: Vec3 | None = Field(None, description="world, rad/s; zero if omitted")
 
 
-@command("set_object_velocity", SetTwistRequest, Twist, control=True)
-def set_object_velocity(s: Service, req: SetTwistRequest) -> Twist:
+@command("set_object_velocity", SetTwistRequest, Twist, control=True, batchable=True)
+def set_object_velocity(s: Service, req: SetTwistRequest) -> Callable[[], Twist]:
     """Set a free body's velocity; on the ball this launches it (a manual throw)."""
     movable_object(s, req.handle)
     lin = bounded(req.linear, MAX_SPEED, "linear", "m/s")
     ang = bounded(req.angular or [0.0, 0.0, 0.0], MAX_SPEED, "angular", "rad/s")
-    s.set_object_velocity(req.handle, lin, ang)
-    return _twist(s, req.handle)
+
+    def apply() -> Twist:
+        s.set_object_velocity(req.handle, lin, ang)
+        return _twist(s, req.handle)
+
+    return apply

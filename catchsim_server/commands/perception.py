@@ -152,6 +152,7 @@ class ImageResponse(Response):
     height: int
     time: float = Field(description="simulation time of the image, s")
     step: int
+    rate_hz: float = Field(description="the camera's frame rate, frames per second")
     rgb: str = Field(description="base64 PNG, 8-bit RGB")
     depth: str | None = Field(
         None, description="base64 float32 little-endian, (height, width), m along the optical axis"
@@ -184,6 +185,7 @@ def get_camera_image(s: Service, req: ImageRequest) -> ImageResponse:
         height=camera.height,
         time=s.time,
         step=s.step_count,
+        rate_hz=config.rate_hz,
         rgb=base64.b64encode(png.tobytes()).decode(),
         depth=base64.b64encode(depth.astype("<f4").tobytes()).decode() if req.depth else None,
         near=camera.near,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Annotated
 
 from pydantic import Field
@@ -33,13 +34,21 @@ class SignalNameRequest(Request):
     name: SignalName
 
 
-@command("set_signal", SetSignalRequest, SignalResponse, control=True)
-def set_signal(s: Service, req: SetSignalRequest) -> SignalResponse:
-    """Set a named int, float or string value (V-REP signals)."""
+@command("set_signal", SetSignalRequest, SignalResponse, control=True, batchable=True)
+def set_signal(s: Service, req: SetSignalRequest) -> Callable[[], SignalResponse]:
+    """Set a named int, float or string value (V-REP signals).
+
+    In a ``batch`` the limit on the number of signals is checked against the signals before
+    the batch, so a batch of new names may pass it by fewer than its length.
+    """
     if req.name not in s.signals and len(s.signals) >= MAX_SIGNALS:
         raise CommandError("failed_precondition", f"at most {MAX_SIGNALS} signals", "name")
-    s.signals[req.name] = req.value
-    return SignalResponse(name=req.name, value=req.value)
+
+    def apply() -> SignalResponse:
+        s.signals[req.name] = req.value
+        return SignalResponse(name=req.name, value=req.value)
+
+    return apply
 
 
 @command("get_signal", SignalNameRequest, SignalResponse)
@@ -50,7 +59,11 @@ def get_signal(s: Service, req: SignalNameRequest) -> SignalResponse:
     return SignalResponse(name=req.name, value=s.signals[req.name])
 
 
-@command("clear_signal", SignalNameRequest, SignalResponse, control=True)
-def clear_signal(s: Service, req: SignalNameRequest) -> SignalResponse:
+@command("clear_signal", SignalNameRequest, SignalResponse, control=True, batchable=True)
+def clear_signal(s: Service, req: SignalNameRequest) -> Callable[[], SignalResponse]:
     """Remove a named signal (no error if it was not set)."""
-    return SignalResponse(name=req.name, cleared=s.signals.pop(req.name, None) is not None)
+
+    def apply() -> SignalResponse:
+        return SignalResponse(name=req.name, cleared=s.signals.pop(req.name, None) is not None)
+
+    return apply

@@ -58,7 +58,10 @@ def info(s: Service, req: Empty) -> InfoResponse:
         scene=s.scene.id,
         physics_dt=s.scene.physics.physics_dt,
         control_dt=s.scene.physics.control_dt,
-        objects=[ObjectInfo(name=o.name, handle=o.handle, type=o.type) for o in s.world.objects()],
+        objects=[
+            ObjectInfo(name=o.name, handle=o.handle, type=o.type, parent=s.world.parent(o.handle))
+            for o in s.world.objects()
+        ],
         joint_handles=s.world.joint_handles,
         joint_lower=lim.lower.tolist(),
         joint_upper=lim.upper.tolist(),

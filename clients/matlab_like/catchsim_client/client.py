@@ -39,6 +39,7 @@ READ_ONLY_COMMANDS = frozenset(
         "get_tracker_samples",
         "get_camera_image",
         "get_ground_truth",
+        "add_log",
     }
 )
 """Commands that never take the control lease (the registry's non-control ones); any other
@@ -72,6 +73,8 @@ COMMAND_METHODS = {
     "get_tracker_samples": "tracker_samples",
     "get_camera_image": "camera_image",
     "get_ground_truth": "ground_truth",
+    "add_log": "add_log",
+    "batch": "batch",
 }
 """The :class:`Client` method of each registry command (tests hold it to the registry)."""
 
@@ -323,6 +326,20 @@ class Client:
     def ground_truth(self) -> dict[str, Any]:
         """True ball and hand state, phase and throw (where the scene allows it)."""
         return self.call("get_ground_truth")
+
+    # log and batches --------------------------------------------------------------------
+    def add_log(self, message: str, level: str = "info") -> dict[str, Any]:
+        """A line in the server's log (``level``: info, warning or error)."""
+        return self.call("add_log", message=message, level=level)
+
+    def batch(self, calls: Sequence[tuple[str, dict[str, Any]]]) -> list[dict[str, Any]]:
+        """Apply ``(command, request)`` pairs together in one round trip, all or none
+        (``batch`` lists the commands it takes); returns their replies in order."""
+        commands = [
+            {"command": name, "request": {k: v for k, v in req.items() if v is not None}}
+            for name, req in calls
+        ]
+        return self.call("batch", commands=commands)["replies"]
 
     # streams ------------------------------------------------------------------------------
     def subscribe_state(self, callback: StateCallback) -> Callable[[], None]:

@@ -68,8 +68,43 @@ sim_handle_parent = -11
 sim_handle_all = -2
 _WORLD = -1
 
+sim_object_shape_type = 0
+sim_object_joint_type = 1
+sim_object_dummy_type = 4
+sim_object_visionsensor_type = 9
+_OBJECT_TYPES = {
+    "body": sim_object_shape_type,
+    "joint": sim_object_joint_type,
+    "link": sim_object_dummy_type,
+    "camera": sim_object_visionsensor_type,
+}
+"""V-REP's object type of each catchsim object type (a link is a frame: a dummy)."""
+
+simx_headeroffset_crc = 0
+simx_headeroffset_version = 2
+simx_headeroffset_message_id = 3
+simx_headeroffset_client_time = 7
+simx_headeroffset_server_time = 11
+simx_headeroffset_scene_id = 15
+simx_headeroffset_server_state = 17
+"""Offsets of V-REP's message header, the ``infoType`` of :func:`simxGetInMessageInfo`."""
+
 MAX_ERRORS = 50
 """Error messages kept per connection, oldest dropped first (V-REP kept the last 50)."""
+
+
+@dataclass
+class _Frame:
+    """One camera frame as a streamed vision read serves it."""
+
+    rgb: np.ndarray
+    """(height, width, 3) uint8, top row first."""
+    depth: np.ndarray
+    """(height, width) float32 in [0, 1] between the clipping planes, top row first."""
+    time: float
+    """Simulation time of the frame, s."""
+    period: float
+    """The camera's frame period, s."""
 
 
 @dataclass
@@ -81,6 +116,9 @@ class _Connection:
     last_step: dict[str, Any] | None = None
     fresh: threading.Condition = field(default_factory=threading.Condition)
     errors: deque[str] = field(default_factory=lambda: deque(maxlen=MAX_ERRORS))
+    paused: bool = False
+    held: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    frames: dict[int, _Frame] = field(default_factory=dict)
 
 
 _connections: dict[int, _Connection] = {}
@@ -163,6 +201,42 @@ def _blocking(clientID: int, command: str, **request: Any) -> tuple[int, dict[st
         return _code(exc), None
 
 
+def _send(clientID: int, opmode: int, command: str, **request: Any) -> int:
+    """A setter: held for the next batch while communication is paused and ``opmode`` is
+    ``simx_opmode_oneshot`` (then ``simx_return_novalue_flag``, as V-REP's oneshot calls
+    return before any reply), else sent at once."""
+    conn = _conn(clientID)
+    if conn is not None and conn.paused and opmode == simx_opmode_oneshot:
+        conn.held.append((command, request))
+        return simx_return_novalue_flag
+    return _blocking(clientID, command, **request)[0]
+
+
+def simxPauseCommunication(clientID: int, enable: bool | int) -> int:
+    """Pause (``enable`` true) or resume the sending of ``simx_opmode_oneshot`` setters.
+
+    The setters called while paused (joint targets and positions, object positions, signal
+    sets and clears) are held and reach the server together, in order, in one ``batch``
+    command when communication resumes, so they take effect at once, with no step in
+    between (V-REP's reason for the function). The batch is all or none: if the server
+    refuses one of them, none is applied, resuming returns the error code and
+    :func:`simxGetLastErrors` says which call was refused. Reads and blocking calls made
+    while paused are sent at once.
+    """
+    conn = _conn(clientID)
+    if conn is None:
+        return simx_return_initialize_error_flag
+    if enable:
+        conn.paused = True
+        return simx_return_ok
+    conn.paused = False
+    held, conn.held = conn.held, []
+    if not held:
+        return simx_return_ok
+    commands = [{"command": name, "request": request} for name, request in held]
+    return _blocking(clientID, "batch", commands=commands)[0]
+
+
 def simxGetLastErrors(clientID: int, operationMode: int) -> tuple[int, list[str]]:
     """The messages of this connection's refused calls since the last read, oldest first.
 
@@ -180,6 +254,24 @@ def simxGetLastErrors(clientID: int, operationMode: int) -> tuple[int, list[str]
     return simx_return_ok, messages
 
 
+def _subscribe(conn: _Connection) -> int:
+    """Keep the latest state of the server's stream in ``conn.latest`` (once per connection)."""
+    if conn.unsubscribe is not None:
+        return simx_return_ok
+
+    def keep(state: dict[str, Any]) -> None:
+        with conn.fresh:
+            conn.latest = state
+            conn.fresh.notify_all()
+
+    try:
+        conn.unsubscribe = conn.client.subscribe_state(keep)
+    except RemoteError as exc:
+        conn.errors.append(f"subscribe: {exc}")
+        return _code(exc)
+    return simx_return_ok
+
+
 def _streamed(conn: _Connection, key: tuple[str, Any], opmode: int, extract) -> tuple[int, Any]:
     """Serve a read in streaming, buffer or discontinue mode from the state stream."""
     if opmode == simx_opmode_discontinue:
@@ -187,19 +279,10 @@ def _streamed(conn: _Connection, key: tuple[str, Any], opmode: int, extract) -> 
         return simx_return_novalue_flag, None
     if opmode == simx_opmode_streaming:
         conn.streamed.add(key)
-        if conn.unsubscribe is None:
-
-            def keep(state: dict[str, Any]) -> None:
-                with conn.fresh:
-                    conn.latest = state
-                    conn.fresh.notify_all()
-
-            try:
-                conn.unsubscribe = conn.client.subscribe_state(keep)
-            except RemoteError as exc:
-                conn.streamed.discard(key)
-                conn.errors.append(f"subscribe: {exc}")
-                return _code(exc), None
+        rc = _subscribe(conn)
+        if rc != simx_return_ok:
+            conn.streamed.discard(key)
+            return rc, None
     elif key not in conn.streamed:
         return simx_return_novalue_flag, None
     with conn.fresh:
@@ -235,6 +318,68 @@ def simxGetObjectHandle(clientID: int, objectName: str, operationMode: int) -> t
     """Object name -> handle (``simx_return_remote_error_flag`` and 0 if unknown)."""
     rc, reply = _blocking(clientID, "get_object_handle", name=objectName)
     return rc, 0 if reply is None else reply["handle"]
+
+
+def _objects(clientID: int) -> tuple[int, list[dict[str, Any]]]:
+    conn = _conn(clientID)
+    if conn is None:
+        return simx_return_initialize_error_flag, []
+    try:
+        return simx_return_ok, conn.client.info()["objects"]
+    except RemoteError as exc:
+        conn.errors.append(f"info: {exc}")
+        return _code(exc), []
+
+
+def simxGetObjects(clientID: int, objectType: int, operationMode: int) -> tuple[int, list[int]]:
+    """Handles of the scene's objects of one V-REP type (``sim_handle_all``: every one).
+
+    Bodies are shapes (``sim_object_shape_type``), joints joints, links (the end effector)
+    dummies and the camera a vision sensor; the list comes from the connection's first
+    ``info`` (handles do not change while a server runs).
+    """
+    rc, objects = _objects(clientID)
+    return rc, [
+        o["handle"]
+        for o in objects
+        if objectType == sim_handle_all or _OBJECT_TYPES[o["type"]] == objectType
+    ]
+
+
+def simxGetObjectParent(
+    clientID: int, childObjectHandle: int, operationMode: int
+) -> tuple[int, int]:
+    """The object ``childObjectHandle`` hangs from, -1 at the scene root.
+
+    catchsim's tree: each joint hangs from the joint before it (the first from the robot's
+    base body), the end effector from the last joint; the robot, the ball, the hand, the
+    floor and the camera are at the root. V-REP models put a link shape between joints.
+    """
+    rc, objects = _objects(clientID)
+    for o in objects:
+        if o["handle"] == childObjectHandle:
+            return rc, -1 if o["parent"] is None else o["parent"]
+    if rc == simx_return_ok:
+        _note(clientID, f"get_object_parent: no object with handle {childObjectHandle}")
+        rc = simx_return_remote_error_flag
+    return rc, -1
+
+
+def simxGetObjectChild(
+    clientID: int, parentObjectHandle: int, childIndex: int, operationMode: int
+) -> tuple[int, int]:
+    """The ``childIndex``-th (from 0, by handle) object hanging from ``parentObjectHandle``
+    (``-1``: the scene root), or -1 when there are no more, as in V-REP."""
+    rc, objects = _objects(clientID)
+    parent = None if parentObjectHandle == _WORLD else parentObjectHandle
+    children = sorted(o["handle"] for o in objects if o["parent"] == parent)
+    return rc, children[childIndex] if 0 <= childIndex < len(children) else -1
+
+
+def _note(clientID: int, message: str) -> None:
+    conn = _conn(clientID)
+    if conn is not None:
+        conn.errors.append(message)
 
 
 def _relative(position: np.ndarray, ref_pose: dict[str, Any]) -> list[float]:
@@ -286,13 +431,20 @@ def simxSetObjectPosition(
     position: list[float],
     operationMode: int,
 ) -> int:
-    """Place a free body (world frame only: ``relativeToObjectHandle = -1``)."""
+    """Place a free body, in the world (``-1``) or in the frame of another object (whose
+    pose is read when the call is made, also while communication is paused)."""
+    from scipy.spatial.transform import Rotation
+
+    world = np.asarray([float(v) for v in position])
     if relativeToObjectHandle != _WORLD:
-        return simx_return_local_error_flag
-    rc, _ = _blocking(
-        clientID, "set_object_pose", handle=objectHandle, position=[float(v) for v in position]
+        rc, ref = _blocking(clientID, "get_object_pose", handle=relativeToObjectHandle)
+        if ref is None:
+            return rc
+        rot = Rotation.from_quat(ref["orientation"])
+        world = rot.apply(world) + np.asarray(ref["position"])
+    return _send(
+        clientID, operationMode, "set_object_pose", handle=objectHandle, position=world.tolist()
     )
-    return rc
 
 
 def _orientation(
@@ -402,34 +554,53 @@ def simxGetJointPosition(
     )
 
 
+def simxGetJointForce(clientID: int, jointHandle: int, operationMode: int) -> tuple[int, float]:
+    """Torque (N m) the joint's motor applied in the last physics step, about its axis.
+
+    PyBullet's applied motor torque; V-REP returned the force or torque the joint's
+    dynamics engine reported, with its own sign convention. Blocking in every mode.
+    """
+    rc, reply = _blocking(clientID, "get_joint_state", handles=[jointHandle])
+    return rc, 0.0 if reply is None else float(reply["efforts"][0])
+
+
 def simxSetJointPosition(
     clientID: int, jointHandle: int, position: float, operationMode: int
 ) -> int:
     """Teleport a joint to ``position`` (rad, clipped) at rest, its motor holding it."""
-    rc, _ = _blocking(
-        clientID, "set_joint_positions", handles=[jointHandle], positions=[float(position)]
+    return _send(
+        clientID,
+        operationMode,
+        "set_joint_positions",
+        handles=[jointHandle],
+        positions=[float(position)],
     )
-    return rc
 
 
 def simxSetJointTargetPosition(
     clientID: int, jointHandle: int, targetPosition: float, operationMode: int
 ) -> int:
     """Position target, rad (clipped to the joint's limits by the server)."""
-    rc, _ = _blocking(
-        clientID, "set_joint_targets", handles=[jointHandle], positions=[float(targetPosition)]
+    return _send(
+        clientID,
+        operationMode,
+        "set_joint_targets",
+        handles=[jointHandle],
+        positions=[float(targetPosition)],
     )
-    return rc
 
 
 def simxSetJointTargetVelocity(
     clientID: int, jointHandle: int, targetVelocity: float, operationMode: int
 ) -> int:
     """Velocity target, rad/s (clipped to the joint's limit by the server)."""
-    rc, _ = _blocking(
-        clientID, "set_joint_targets", handles=[jointHandle], velocities=[float(targetVelocity)]
+    return _send(
+        clientID,
+        operationMode,
+        "set_joint_targets",
+        handles=[jointHandle],
+        velocities=[float(targetVelocity)],
     )
-    return rc
 
 
 # simulation -----------------------------------------------------------------------------------
@@ -453,6 +624,7 @@ def simxSynchronousTrigger(clientID: int) -> int:
     conn = _conn(clientID)
     if reply is not None and conn is not None:
         conn.last_step = reply
+        _refresh_frames(conn, reply["time"])
         if conn.unsubscribe is not None:
             with conn.fresh:
                 conn.fresh.wait_for(
@@ -519,13 +691,11 @@ def simxGetFloatSignal(clientID: int, signalName: str, operationMode: int) -> tu
 def simxSetFloatSignal(
     clientID: int, signalName: str, signalValue: float, operationMode: int
 ) -> int:
-    rc, _ = _blocking(clientID, "set_signal", name=signalName, value=float(signalValue))
-    return rc
+    return _send(clientID, operationMode, "set_signal", name=signalName, value=float(signalValue))
 
 
 def simxClearFloatSignal(clientID: int, signalName: str, operationMode: int) -> int:
-    rc, _ = _blocking(clientID, "clear_signal", name=signalName)
-    return rc
+    return _send(clientID, operationMode, "clear_signal", name=signalName)
 
 
 def simxGetIntegerSignal(clientID: int, signalName: str, operationMode: int) -> tuple[int, int]:
@@ -536,13 +706,11 @@ def simxGetIntegerSignal(clientID: int, signalName: str, operationMode: int) -> 
 def simxSetIntegerSignal(
     clientID: int, signalName: str, signalValue: int, operationMode: int
 ) -> int:
-    rc, _ = _blocking(clientID, "set_signal", name=signalName, value=int(signalValue))
-    return rc
+    return _send(clientID, operationMode, "set_signal", name=signalName, value=int(signalValue))
 
 
 def simxClearIntegerSignal(clientID: int, signalName: str, operationMode: int) -> int:
-    rc, _ = _blocking(clientID, "clear_signal", name=signalName)
-    return rc
+    return _send(clientID, operationMode, "clear_signal", name=signalName)
 
 
 def simxGetStringSignal(clientID: int, signalName: str, operationMode: int) -> tuple[int, str]:
@@ -554,13 +722,11 @@ def simxSetStringSignal(
     clientID: int, signalName: str, signalValue: str | bytes, operationMode: int
 ) -> int:
     value = signalValue.decode() if isinstance(signalValue, bytes) else str(signalValue)
-    rc, _ = _blocking(clientID, "set_signal", name=signalName, value=value)
-    return rc
+    return _send(clientID, operationMode, "set_signal", name=signalName, value=value)
 
 
 def simxClearStringSignal(clientID: int, signalName: str, operationMode: int) -> int:
-    rc, _ = _blocking(clientID, "clear_signal", name=signalName)
-    return rc
+    return _send(clientID, operationMode, "clear_signal", name=signalName)
 
 
 def simxGetAndClearStringSignal(
@@ -571,6 +737,41 @@ def simxGetAndClearStringSignal(
     if rc == simx_return_ok:
         rc = simxClearStringSignal(clientID, signalName, simx_opmode_blocking)
     return rc, value
+
+
+def simxAddStatusbarMessage(clientID: int, message: str, operationMode: int) -> int:
+    """A line in the server's log (V-REP showed it in its status bar)."""
+    rc, _ = _blocking(clientID, "add_log", message=str(message)[:1024])
+    return rc
+
+
+_SERVER_STATE = {"stopped": 0, "running": 1, "paused": 3}
+"""V-REP's server-state bits: bit 0 simulation not stopped, bit 1 paused."""
+
+
+def simxGetInMessageInfo(clientID: int, infoType: int) -> tuple[int, int]:
+    """What V-REP's last reply header said, for ``simx_headeroffset_server_state`` (bit 0:
+    the simulation is not stopped; bit 1: paused) and ``simx_headeroffset_server_time``
+    (simulation time, ms): ``(1, info)``, or ``(-1, 0)`` as V-REP's for anything else.
+
+    From the state stream while one runs (no round trip), else from a ``get_status`` call
+    (catchsim's replies carry no header).
+    """
+    conn = _conn(clientID)
+    if conn is None or infoType not in (
+        simx_headeroffset_server_state,
+        simx_headeroffset_server_time,
+    ):
+        return -1, 0
+    with conn.fresh:
+        state = conn.latest
+    if state is None:
+        rc, state = _blocking(clientID, "get_status")
+        if state is None:
+            return -1, 0
+    if infoType == simx_headeroffset_server_state:
+        return 1, _SERVER_STATE[state["state"]]
+    return 1, round(state["time"] * 1000)
 
 
 sim_floatparam_simulation_time_step = 1
@@ -600,10 +801,12 @@ def simxUnpackFloats(floatsPackedInString: bytes | str) -> list[float]:
 
 
 # vision sensors -------------------------------------------------------------------------------
-def _camera_image(clientID: int, sensorHandle: int, depth: bool) -> tuple[int, dict | None]:
-    conn = _conn(clientID)
-    if conn is None:
-        return simx_return_initialize_error_flag, None
+def _fetch_frame(conn: _Connection, sensorHandle: int) -> tuple[int, _Frame | None]:
+    """Render one frame of a camera on the server (RGB and depth in one call)."""
+    import base64
+
+    import cv2
+
     try:
         objects = conn.client.info()["objects"]
     except RemoteError as exc:
@@ -613,7 +816,106 @@ def _camera_image(clientID: int, sensorHandle: int, depth: bool) -> tuple[int, d
     if sensorHandle not in cameras:
         conn.errors.append(f"get_camera_image: object {sensorHandle} is not a camera")
         return simx_return_remote_error_flag, None
-    return _blocking(clientID, "get_camera_image", name=cameras[sensorHandle], depth=depth)
+    try:
+        reply = conn.client.call("get_camera_image", name=cameras[sensorHandle], depth=True)
+    except RemoteError as exc:
+        conn.errors.append(f"get_camera_image: {exc}")
+        return _code(exc), None
+    png = np.frombuffer(base64.b64decode(reply["rgb"]), dtype=np.uint8)
+    bgr = cv2.imdecode(png, cv2.IMREAD_COLOR)
+    if bgr is None:
+        # cv2 signals bytes it cannot decode with None, not an exception.
+        conn.errors.append("get_camera_image: the reply's rgb field is not a PNG image")
+        return simx_return_local_error_flag, None
+    h, w = reply["height"], reply["width"]
+    metres = np.frombuffer(base64.b64decode(reply["depth"]), dtype="<f4").reshape(h, w)
+    near, far = reply["near"], reply["far"]
+    depth = np.clip((metres - near) / (far - near), 0.0, 1.0).astype(np.float32)
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return simx_return_ok, _Frame(rgb, depth, reply["time"], 1.0 / reply["rate_hz"])
+
+
+def _refresh_frames(conn: _Connection, now: float) -> None:
+    """Render anew the streamed frames at least one camera period older than ``now`` (s)."""
+    for handle, frame in list(conn.frames.items()):
+        if now >= frame.time + frame.period - 1e-9:
+            rc, new = _fetch_frame(conn, handle)
+            if new is not None:
+                conn.frames[handle] = new
+
+
+def _frame(clientID: int, sensorHandle: int, opmode: int) -> tuple[int, _Frame | None]:
+    """A camera frame: rendered at the call (blocking, oneshot), or the streamed one.
+
+    ``streaming`` renders a first frame and keeps the camera streamed; each
+    :func:`simxSynchronousTrigger` then renders a new one once the simulation time has
+    passed the camera's frame period (30 Hz in the shipped scenes), as V-REP rendered a
+    streamed sensor in its simulation step. ``buffer`` returns the kept frame: no round
+    trip, no render. In free-running mode (no triggers) a buffer read renders a new
+    frame when the state stream shows a period gone by.
+    """
+    conn = _conn(clientID)
+    if conn is None:
+        return simx_return_initialize_error_flag, None
+    if opmode == simx_opmode_discontinue:
+        conn.frames.pop(sensorHandle, None)
+        return simx_return_novalue_flag, None
+    if opmode == simx_opmode_buffer:
+        kept = conn.frames.get(sensorHandle)
+        if kept is None:
+            return simx_return_novalue_flag, None
+        with conn.fresh:
+            latest = conn.latest
+        triggered = -1 if conn.last_step is None else conn.last_step["step"]
+        if latest is not None and latest["step"] > triggered:
+            _refresh_frames(conn, latest["time"])
+        return simx_return_ok, conn.frames[sensorHandle]
+    if opmode not in (simx_opmode_blocking, simx_opmode_oneshot, simx_opmode_streaming):
+        return simx_return_illegal_opmode_flag, None
+    rc, new = _fetch_frame(conn, sensorHandle)
+    if new is not None and opmode == simx_opmode_streaming:
+        conn.frames[sensorHandle] = new
+        _subscribe(conn)  # the stream's time tells a free-running client when a frame is due
+    return rc, new
+
+
+def _rgb(frame: _Frame, options: int) -> np.ndarray:
+    import cv2
+
+    return cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY) if options & 1 else frame.rgb
+
+
+def simxGetVisionSensorImage(
+    clientID: int, sensorHandle: int, options: int, operationMode: int
+) -> tuple[int, list[int], list[int]]:
+    """Colour image of a camera as V-REP's Python binding gives it: ``(rc, [width,
+    height], image)``.
+
+    ``image`` is a flat list of signed bytes (-128..127; ``v & 255`` is the 0..255 value),
+    RGB interleaved, the bottom row first; ``options & 1`` gives one grey byte per pixel
+    (luma, 0.299 R + 0.587 G + 0.114 B). On failure ``(rc, [], [])``. Streaming and buffer
+    reads as in :func:`_frame`.
+    """
+    rc, frame = _frame(clientID, sensorHandle, operationMode)
+    if frame is None:
+        return rc, [], []
+    image = _rgb(frame, options)[::-1]
+    h, w = frame.depth.shape
+    return rc, [w, h], np.ascontiguousarray(image).view(np.int8).ravel().tolist()
+
+
+def simxGetVisionSensorDepthBuffer(
+    clientID: int, sensorHandle: int, operationMode: int
+) -> tuple[int, list[int], list[float]]:
+    """Depth of a camera as V-REP's Python binding gives it: ``(rc, [width, height],
+    buffer)``, ``buffer`` a flat list of floats in [0, 1], linear between the near (0) and
+    far (1) clipping planes (metres = near + buffer * (far - near)), the bottom row first.
+    On failure ``(rc, [], [])``."""
+    rc, frame = _frame(clientID, sensorHandle, operationMode)
+    if frame is None:
+        return rc, [], []
+    h, w = frame.depth.shape
+    return rc, [w, h], frame.depth[::-1].ravel().astype(float).tolist()
 
 
 def simxGetVisionSensorImage2(
@@ -623,24 +925,13 @@ def simxGetVisionSensorImage2(
 
     ``image`` is ``ndarray (height, width, 3) uint8``, top row first (V-REP's buffer is
     bottom row first); ``options & 1`` gives a greyscale ``(height, width)`` image.
+    Streaming and buffer reads as in :func:`simxGetVisionSensorImage`.
     """
-    import base64
-
-    import cv2
-
-    rc, reply = _camera_image(clientID, sensorHandle, depth=False)
-    if reply is None:
+    rc, frame = _frame(clientID, sensorHandle, operationMode)
+    if frame is None:
         return rc, None, None
-    png = np.frombuffer(base64.b64decode(reply["rgb"]), dtype=np.uint8)
-    bgr = cv2.imdecode(png, cv2.IMREAD_COLOR)
-    if bgr is None:
-        # cv2 signals bytes it cannot decode with None, not an exception.
-        conn = _conn(clientID)
-        if conn is not None:
-            conn.errors.append("get_camera_image: the reply's rgb field is not a PNG image")
-        return simx_return_local_error_flag, None, None
-    image = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY if options & 1 else cv2.COLOR_BGR2RGB)
-    return rc, [reply["width"], reply["height"]], image
+    h, w = frame.depth.shape
+    return rc, [w, h], _rgb(frame, options)
 
 
 def simxGetVisionSensorDepthBuffer2(
@@ -651,13 +942,8 @@ def simxGetVisionSensorDepthBuffer2(
     ``buffer`` is ``ndarray (height, width) float32`` in [0, 1], linear between the near
     (0) and far (1) clipping planes: metres = near + buffer * (far - near). Top row first.
     """
-    import base64
-
-    rc, reply = _camera_image(clientID, sensorHandle, depth=True)
-    if reply is None:
+    rc, frame = _frame(clientID, sensorHandle, operationMode)
+    if frame is None:
         return rc, None, None
-    h, w = reply["height"], reply["width"]
-    metres = np.frombuffer(base64.b64decode(reply["depth"]), dtype="<f4").reshape(h, w)
-    near, far = reply["near"], reply["far"]
-    buffer = np.clip((metres - near) / (far - near), 0.0, 1.0).astype(np.float32)
-    return rc, [w, h], buffer
+    h, w = frame.depth.shape
+    return rc, [w, h], frame.depth
