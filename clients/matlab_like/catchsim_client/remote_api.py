@@ -36,6 +36,7 @@ V-REP's server kept its error strings for the client that caused them.
 from __future__ import annotations
 
 import itertools
+import math
 import threading
 import time
 from collections import deque
@@ -103,8 +104,12 @@ class _Frame:
     """(height, width) float32 in [0, 1] between the clipping planes, top row first."""
     time: float
     """Simulation time of the frame, s."""
-    period: float
-    """The camera's frame period, s."""
+    rate: float
+    """The camera's frame rate, frames per second (frame k at k / rate s)."""
+
+    def due(self, now: float) -> bool:
+        """A camera tick lies after this frame and at or before ``now`` (s)."""
+        return math.floor(now * self.rate + 1e-9) > math.floor(self.time * self.rate + 1e-9)
 
 
 @dataclass
@@ -832,13 +837,13 @@ def _fetch_frame(conn: _Connection, sensorHandle: int) -> tuple[int, _Frame | No
     near, far = reply["near"], reply["far"]
     depth = np.clip((metres - near) / (far - near), 0.0, 1.0).astype(np.float32)
     rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-    return simx_return_ok, _Frame(rgb, depth, reply["time"], 1.0 / reply["rate_hz"])
+    return simx_return_ok, _Frame(rgb, depth, reply["time"], reply["rate_hz"])
 
 
 def _refresh_frames(conn: _Connection, now: float) -> None:
-    """Render anew the streamed frames at least one camera period older than ``now`` (s)."""
+    """Render anew the streamed frames that a camera tick at or before ``now`` (s) replaces."""
     for handle, frame in list(conn.frames.items()):
-        if now >= frame.time + frame.period - 1e-9:
+        if frame.due(now):
             rc, new = _fetch_frame(conn, handle)
             if new is not None:
                 conn.frames[handle] = new
@@ -848,11 +853,11 @@ def _frame(clientID: int, sensorHandle: int, opmode: int) -> tuple[int, _Frame |
     """A camera frame: rendered at the call (blocking, oneshot), or the streamed one.
 
     ``streaming`` renders a first frame and keeps the camera streamed; each
-    :func:`simxSynchronousTrigger` then renders a new one once the simulation time has
-    passed the camera's frame period (30 Hz in the shipped scenes), as V-REP rendered a
-    streamed sensor in its simulation step. ``buffer`` returns the kept frame: no round
-    trip, no render. In free-running mode (no triggers) a buffer read renders a new
-    frame when the state stream shows a period gone by.
+    :func:`simxSynchronousTrigger` then renders a new one when the step passes one of the
+    camera's ticks (k / rate_hz s, 30 Hz in the shipped scenes, the tracker's ticks), as
+    V-REP rendered a streamed sensor in its simulation step. ``buffer`` returns the kept
+    frame: no round trip, no render. In free-running mode (no triggers) a buffer read
+    renders a new frame when the state stream shows a tick gone by.
     """
     conn = _conn(clientID)
     if conn is None:
