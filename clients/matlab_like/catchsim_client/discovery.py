@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+import zenoh
 
 from catchsim_server.transports.zenoh_config import (
     LIVELINESS_QUERY,
@@ -44,6 +47,11 @@ def discover_servers(
 ) -> list[FoundServer]:
     """The servers whose liveliness tokens a session connected to ``connect`` sees.
 
+    A peer session connects in the background and a router learns the servers' tokens as
+    they connect to it, so a single query right after opening may see none or some: the
+    query is repeated until two answers 0.2 s apart agree on a non-empty set, or until
+    ``timeout``.
+
     Parameters
     ----------
     connect : sequence of str
@@ -58,18 +66,34 @@ def discover_servers(
     list of FoundServer
         Sorted by scene id, then zenoh id.
     """
+    deadline = time.monotonic() + timeout
     session = open_session("peer", (), list(connect), token=token)
     try:
-        found = set()
-        for reply in session.liveliness().get(LIVELINESS_QUERY, timeout=timeout):
-            if reply.ok is None:
-                continue
-            parsed = parse_liveliness_key(str(reply.ok.key_expr))
-            if parsed is not None:
-                found.add(FoundServer(*parsed))
+        previous: set[FoundServer] | None = None
+        found: set[FoundServer] = set()
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            found = _alive(session, min(left, 1.0))
+            if found and found == previous:
+                break
+            previous = found
+            time.sleep(min(0.2, max(deadline - time.monotonic(), 0.0)))
     finally:
         session.close()
-    return sorted(found)
+    return sorted(found if found else previous or set())
+
+
+def _alive(session: zenoh.Session, timeout: float) -> set[FoundServer]:
+    found = set()
+    for reply in session.liveliness().get(LIVELINESS_QUERY, timeout=timeout):
+        if reply.ok is None:
+            continue
+        parsed = parse_liveliness_key(str(reply.ok.key_expr))
+        if parsed is not None:
+            found.add(FoundServer(*parsed))
+    return found
 
 
 def study_servers(found: Sequence[FoundServer], scene_id: str) -> list[FoundServer]:

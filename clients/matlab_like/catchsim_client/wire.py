@@ -122,7 +122,9 @@ class ZenohWire:
         self._attachment = _dumps({"token": token, "client": self.client_id})
         self.server_id: str | None = None
         try:
-            self.scene = scene or self._discover()
+            # also with a known scene: a peer session connects in the background, and a
+            # query sent before the route exists ends at once with no reply
+            self.scene = self._discover(scene)
         except RemoteError:
             self.session.close()
             raise
@@ -131,11 +133,15 @@ class ZenohWire:
         self._subscribers: list[Any] = []
         self._closed = False
 
-    def _discover(self) -> str:
+    def _discover(self, scene: str | None) -> str:
+        """The scene id of the first server that answers ``info`` (of ``scene`` if given)."""
         deadline_tries = max(1, int(self.timeout / 0.25))
         for _ in range(deadline_tries):
             for reply in self.session.get(
-                "catchsim/*/cmd/info", payload=b"{}", attachment=self._attachment, timeout=0.5
+                f"catchsim/{scene or '*'}/cmd/info",
+                payload=b"{}",
+                attachment=self._attachment,
+                timeout=0.5,
             ):
                 self._from_server(reply)
                 if reply.ok is not None:
