@@ -18,7 +18,7 @@ COPY scenes ./scenes
 RUN if [ -n "$TORCH_INDEX_URL" ]; then \
         pip install -c constraints.txt --index-url "$TORCH_INDEX_URL" torch; \
     fi \
- && pip install -c constraints.txt ".[learn,dev]"
+ && pip install -c constraints.txt ".[learn,dev,gym,view]"
 COPY tests ./tests
 COPY docs ./docs
 COPY benchmarks ./benchmarks

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Creates .venv (Python 3.11) and installs catchsim with the learning and dev extras.
+# Creates .venv (Python 3.11) and installs catchsim with the learning, dev, gym and view extras.
 # Sourced by main.sh and test.sh; safe to run again (pip skips what is already there).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,4 +16,4 @@ if [ ! -x "$root/.venv/bin/python" ]; then
     "$py" -m venv "$root/.venv"
 fi
 "$root/.venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    -c "$root/constraints.txt" -e "$root[learn,dev]"
+    -c "$root/constraints.txt" -e "$root[learn,dev,gym,view]"

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import threading
 import uuid
 from collections.abc import Callable, Sequence
@@ -20,6 +21,11 @@ if TYPE_CHECKING:
     import zenoh
 
 StateCallback = Callable[[dict[str, Any]], None]
+
+_zenoh_pid: int | None = None
+"""Process that opened this module's first zenoh session. zenoh's runtime threads do not
+survive ``fork``: a session opened in a forked child of that process can hang (seen on
+open and on close), so :class:`ZenohWire` refuses to open one there."""
 
 
 class RemoteError(Exception):
@@ -115,8 +121,16 @@ class ZenohWire:
 
         from catchsim_server.transports.zenoh_config import open_session
 
+        global _zenoh_pid
+        if _zenoh_pid is not None and _zenoh_pid != os.getpid():
+            raise RuntimeError(
+                "zenoh was used in the parent of this forked process and cannot be used "
+                "here; start subprocesses with the 'spawn' or 'forkserver' method (for "
+                "gymnasium.make_vec: vector_kwargs={'context': 'spawn'})"
+            )
         self._zenoh = zenoh
         self.session = open_session(mode, listen, connect, token=token)
+        _zenoh_pid = os.getpid()
         self.timeout = timeout
         self.client_id = client_id or f"zenoh-{uuid.uuid4().hex[:8]}"
         self._attachment = _dumps({"token": token, "client": self.client_id})
