@@ -322,6 +322,25 @@ EXAMPLES: dict[str, Examples] = {
             "internal": CommandError("internal", "PNG encoding failed"),
         },
     ),
+    "get_link_poses": Examples(
+        {"no fields": {}},
+        {
+            "time": 0.5,
+            "step": 50,
+            "links": [
+                {"name": "world", "position": [0.0, 0.0, 0.6], "orientation": [0, 0, 0, 1.0]},
+                {"name": "link1", "position": [0.0, 0.0, 0.867], "orientation": [0, 0, 0, 1.0]},
+                {
+                    "name": "link6",
+                    "position": [0.4091, 0.0, 1.1815],
+                    "orientation": [0.6967, 0.0, 0.7174, 0.0],
+                },
+            ],
+            "ball": [3.6318, -0.3195, 1.6505],
+            "hand": [3.6318, -0.3195, 1.6035],
+            "ee_position": [0.4591, 0.0, 1.183],
+        },
+    ),
     "get_ground_truth": Examples(
         {"no fields": {}},
         {

@@ -395,6 +395,21 @@ class World:
             pos, orn = state[4], state[5]
         return np.array(pos), np.array(orn)
 
+    def link_poses(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """The robot's base and every link, in URDF order: name, world position (m) and
+        orientation quaternion (x, y, z, w) of each link frame."""
+        cid = self._cid
+        pos, orn = pb.getBasePositionAndOrientation(self.robot, physicsClientId=cid)
+        base = pb.getBodyInfo(self.robot, physicsClientId=cid)[0].decode()
+        poses = [(base, np.array(pos), np.array(orn))]
+        for j in range(pb.getNumJoints(self.robot, physicsClientId=cid)):
+            name = pb.getJointInfo(self.robot, j, physicsClientId=cid)[12].decode()
+            state = pb.getLinkState(
+                self.robot, j, computeForwardKinematics=True, physicsClientId=cid
+            )
+            poses.append((name, np.array(state[4]), np.array(state[5])))
+        return poses
+
     def velocity(self, handle: int) -> tuple[np.ndarray, np.ndarray]:
         """World linear (m/s) and angular (rad/s) velocity at the current step instant."""
         obj = self._by_handle[handle]

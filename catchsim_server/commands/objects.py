@@ -10,6 +10,7 @@ from pydantic import Field
 from catchsim_server.commands.models import (
     MAX_COORD,
     MAX_SPEED,
+    Empty,
     Handle,
     Pose,
     Twist,
@@ -19,7 +20,7 @@ from catchsim_server.commands.models import (
 )
 from catchsim_server.constants import Quat, Vec3
 from catchsim_server.errors import CommandError
-from catchsim_server.registry import Request, command
+from catchsim_server.registry import Request, Response, command
 
 if TYPE_CHECKING:
     from catchsim_server.service import Service
@@ -92,3 +93,33 @@ def set_object_velocity(s: Service, req: SetTwistRequest) -> Twist:
     ang = bounded(req.angular or [0.0, 0.0, 0.0], MAX_SPEED, "angular", "rad/s")
     s.set_object_velocity(req.handle, lin, ang)
     return _twist(s, req.handle)
+
+
+class LinkPose(Pose):
+    name: str = Field(description="URDF link name (the first entry is the base)")
+
+
+class LinkPosesResponse(Response):
+    time: float = Field(description="simulation time, s")
+    step: int
+    links: list[LinkPose] = Field(description="the robot's base and links, in URDF order")
+    ball: Vec3 = Field(description="ball centre, world, m")
+    hand: Vec3 = Field(description="thrower's hand body origin, world, m")
+    ee_position: Vec3 = Field(description="catch-zone centre, world, m")
+
+
+@command("get_link_poses", Empty, LinkPosesResponse)
+def get_link_poses(s: Service, req: Empty) -> LinkPosesResponse:
+    """Poses of every robot link, the ball and the hand in one read (for viewers)."""
+    world = s.world
+    return LinkPosesResponse(
+        time=s.time,
+        step=s.step_count,
+        links=[
+            LinkPose(name=name, position=pos.tolist(), orientation=orn.tolist())
+            for name, pos, orn in world.link_poses()
+        ],
+        ball=world.pose(world.ball.handle)[0].tolist(),
+        hand=world.pose(world.hand.handle)[0].tolist(),
+        ee_position=world.catch_point().tolist(),
+    )

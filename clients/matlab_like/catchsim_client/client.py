@@ -38,6 +38,7 @@ READ_ONLY_COMMANDS = frozenset(
         "get_tracker_samples",
         "get_camera_image",
         "get_ground_truth",
+        "get_link_poses",
     }
 )
 """Commands that never take the control lease (the registry's non-control ones); any other
@@ -69,6 +70,7 @@ COMMAND_METHODS = {
     "get_tracker_samples": "tracker_samples",
     "get_camera_image": "camera_image",
     "get_ground_truth": "ground_truth",
+    "get_link_poses": "link_poses",
 }
 """The :class:`Client` method of each registry command (tests hold it to the registry)."""
 
@@ -306,6 +308,10 @@ class Client:
     def ground_truth(self) -> dict[str, Any]:
         """True ball and hand state, phase and throw (where the scene allows it)."""
         return self.call("get_ground_truth")
+
+    def link_poses(self) -> dict[str, Any]:
+        """Every robot link's pose, the ball's and the hand's position (m, world) at once."""
+        return self.call("get_link_poses")
 
     # streams ------------------------------------------------------------------------------
     def subscribe_state(self, callback: StateCallback) -> Callable[[], None]:
