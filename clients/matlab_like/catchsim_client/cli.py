@@ -1,7 +1,7 @@
 """``catchsim``: the client's console script.
 
-Subcommands: ``demo``, ``dataset``, ``experiment NAME``; each takes ``--out DIR``, ``--seed N``
-and ``--quick``. Modules behind a subcommand are imported only when it runs.
+Subcommands: ``demo``, ``dataset``, ``view``, ``experiment NAME``; each takes ``--out DIR``,
+``--seed N`` and ``--quick``. Modules behind a subcommand are imported only when it runs.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from catchsim_client.experiments import EXPERIMENTS
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("catchsim_client.demo", "launch a ball at the arm over the remote API, step by step"),
     "dataset": ("catchsim_client.dataset", "export throws: hand tracks, release states, flights"),
+    "view": ("catchsim_client.view", "follow a running server in rerun (live, or to an .rrd file)"),
 }
 
 

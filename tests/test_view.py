@@ -1,0 +1,118 @@
+"""The rerun view: a recording read back with rerun's own reader."""
+
+from __future__ import annotations
+
+import threading
+from collections import defaultdict
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+rr_chunk = pytest.importorskip("rerun.chunk")
+
+from catchsim_client.client import Client  # noqa: E402
+from catchsim_client.embedded import EmbeddedServer  # noqa: E402
+from catchsim_client.view import RerunView, follow  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def viewed() -> Iterator[EmbeddedServer]:
+    with EmbeddedServer("catch_6dof", seed=4) as srv:
+        yield srv
+
+
+def steps_per_entity(path: Path) -> dict[str, set[int]]:
+    """Entity path -> the ``step`` values it has data at, from the .rrd file."""
+    seen: dict[str, set[int]] = defaultdict(set)
+    for chunk in rr_chunk.RrdReader(path).stream():
+        if chunk.is_static or "step" not in chunk.timeline_names:
+            continue
+        column = chunk.to_record_batch().column("step").to_pylist()
+        seen[chunk.entity_path].update(int(v) for v in column)
+    return seen
+
+
+def test_recording_holds_the_entities_and_a_frame_per_step(
+    viewed: EmbeddedServer, tmp_path: Path
+) -> None:
+    path = tmp_path / "throw.rrd"
+    with Client.zenoh([viewed.zenoh_endpoint], client_id="driver") as c:
+        view = RerunView(c, record=path, camera_every=10)
+        c.reset(seed=4)
+        c.start()
+        c.step(n=5)
+        c.throw()
+        view.new_throw()
+        n = 60
+        for _ in range(n):
+            view.log_step(c.step(n=1))
+        view.log_prediction([[3.0, 0.0, 1.5], [1.0, 0.0, 1.4], [0.4, 0.0, 1.2]], [0.4, 0.0, 1.2])
+        view.close()
+        c.stop()
+    seen = steps_per_entity(path)
+    steps = set(range(6, 6 + n))
+    for entity in (
+        "/world/arm/links",
+        "/world/arm/chain",
+        "/world/arm/catch_zone",
+        "/world/ball",
+        "/world/ball/trail",
+        "/world/hand",
+        "/world/tracker/ball",
+        "/world/tracker/hand",
+    ):
+        assert seen[entity] == steps, entity
+    assert seen["/camera/rgb"] == {s for s in steps if s % 10 == 0}
+    assert seen["/world/prediction"] == {6 + n - 1}
+    assert seen["/world/catch_point"] == {6 + n - 1}
+
+
+def test_follow_records_a_server_driven_by_another_client(
+    viewed: EmbeddedServer, tmp_path: Path
+) -> None:
+    path = tmp_path / "follow.rrd"
+    with Client.zenoh([viewed.zenoh_endpoint], client_id="watcher") as watcher:
+        view = RerunView(watcher, record=path, camera_every=0)
+        frames: list[int] = []
+        thread = threading.Thread(
+            target=lambda: frames.append(follow(watcher, view, steps=20, timeout=20.0))
+        )
+        thread.start()
+        with Client.zenoh([viewed.zenoh_endpoint], client_id="driver") as driver:
+            driver.reset(seed=5)
+            driver.start()
+            for _ in range(2000):
+                driver.step(n=1)
+                if not thread.is_alive():
+                    break
+        thread.join(30)
+        view.close()
+    assert frames == [20]
+    seen = steps_per_entity(path)
+    assert len(seen["/world/ball"]) == 20
+
+
+def test_catchsim_view_command_records(viewed: EmbeddedServer, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    path = tmp_path / "cli.rrd"
+    cmd = [sys.executable, "-m", "catchsim_client.cli", "view", "--connect"]
+    cmd += [viewed.zenoh_endpoint, "--record", str(path), "--steps", "10", "--timeout", "30"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        with Client.zenoh([viewed.zenoh_endpoint], client_id="driver-cli") as driver:
+            driver.reset(seed=6)
+            driver.start()
+            for _ in range(20000):
+                driver.step(n=1)
+                if proc.poll() is not None:
+                    break
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    assert f"10 frames -> {path}" in out
+    assert len(steps_per_entity(path)["/world/arm/links"]) == 10
