@@ -11,8 +11,8 @@ entity                     what
 ``world/ball``             the ball (true position, from ``get_link_poses``)
 ``world/ball/trail``       its path since the throw started
 ``world/hand``             the thrower's hand
-``world/tracker/ball``     the tracker's ball measurements of the step (valid ones)
-``world/tracker/hand``     the tracker's hand measurements of the step
+``world/tracker/ball``     the tracker's valid ball measurements since the throw started
+``world/tracker/hand``     the tracker's valid hand measurements since the throw started
 ``world/prediction``       a client's predicted flight (:meth:`RerunView.log_prediction`)
 ``world/catch_point``      its chosen catch point
 ``camera/rgb``             the scene camera's image, every ``camera_every`` steps
@@ -40,6 +40,31 @@ BALL_COLOUR = (255, 120, 0)
 TRACKER_COLOUR = (0, 160, 255)
 ARM_COLOUR = (200, 200, 200)
 PREDICTION_COLOUR = (255, 0, 255)
+
+
+def blueprint() -> Any:
+    """The layout: the 3-D scene large, from beside the arm toward the thrower; the camera
+    image and the event log beside it; following the newest step, so a live view keeps up
+    and a recording opens where it ends."""
+    import rerun.blueprint as rrb
+
+    scene = rrb.Spatial3DView(
+        origin="world",
+        name="scene",
+        eye_controls=rrb.EyeControls3D(
+            position=(1.4, -4.6, 2.6), look_target=(1.6, 0.0, 1.0), eye_up=(0.0, 0.0, 1.0)
+        ),
+    )
+    side = rrb.Vertical(
+        rrb.Spatial2DView(origin="camera", name="scene camera"),
+        rrb.TextLogView(origin="events", name="events"),
+        row_shares=[2, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(scene, side, column_shares=[3, 1]),
+        rrb.TimePanel(timeline="step", play_state="following"),
+        collapse_panels=True,
+    )
 
 
 class RerunView:
@@ -79,8 +104,10 @@ class RerunView:
             self.rec.save(str(record))
         if spawn:
             self.rec.spawn(connect=record is None)
+        self.rec.send_blueprint(blueprint())
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._trail: list[list[float]] = []
+        self._seen: dict[str, list[list[float]]] = {"ball": [], "hand": []}
         self._last_step = -1
         self.frames = 0
 
@@ -105,7 +132,7 @@ class RerunView:
         rec.log("world/ball", rr.Points3D([poses["ball"]], radii=0.035, colors=BALL_COLOUR))
         rec.log("world/hand", rr.Points3D([poses["hand"]], radii=0.04, colors=(120, 200, 90)))
         if step < self._last_step:  # the server was reset: a new run
-            self._trail.clear()
+            self.new_throw()
         self._last_step = step
         self._trail.append(poses["ball"])
         rec.log("world/ball/trail", rr.LineStrips3D([self._trail], colors=BALL_COLOUR))
@@ -118,10 +145,11 @@ class RerunView:
     def _log_reply(self, reply: dict[str, Any]) -> None:
         rr, rec = self._rr, self.rec
         for point in ("ball", "hand"):
-            seen = [s[point] for s in reply.get("tracker", []) if s.get(f"{point}_valid")]
+            seen = self._seen[point]
+            seen.extend(s[point] for s in reply.get("tracker", []) if s.get(f"{point}_valid"))
             rec.log(
                 f"world/tracker/{point}",
-                rr.Points3D(np.reshape(seen, (-1, 3)), radii=0.025, colors=TRACKER_COLOUR),
+                rr.Points3D(np.reshape(seen, (-1, 3)), radii=0.02, colors=TRACKER_COLOUR),
             )
         for event in reply.get("events", []):
             rec.log("events", rr.TextLog(f"{event['type']} at {event['time']:.2f} s"))
@@ -135,8 +163,10 @@ class RerunView:
         self.rec.log("camera/rgb", self._rr.Image(decode_rgb(image["rgb"])))
 
     def new_throw(self) -> None:
-        """Start a new ball trail (call at a throw's start)."""
+        """Start a new ball trail and tracker history (call at a throw's start)."""
         self._trail.clear()
+        for seen in self._seen.values():
+            seen.clear()
 
     def log_prediction(
         self,

@@ -284,6 +284,11 @@ class CatchEnv(gym.Env[dict[str, Any], NDArray[np.float32]]):
             self.server.stop()
             self.server = None
 
+    @property
+    def last_reply(self) -> dict[str, Any]:
+        """The server's reply to the last ``step`` (or the idle steps of :meth:`reset`)."""
+        return self._reply
+
     # helpers -----------------------------------------------------------------------------
     def _check_action(self, action: Any) -> NDArray[np.float64]:
         shape = self.action_space.shape
