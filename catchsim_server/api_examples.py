@@ -288,7 +288,17 @@ EXAMPLES: dict[str, Examples] = {
         {"samples": [_SAMPLE], "step": 5},
     ),
     "get_camera_image": Examples(
-        {"rgb only": {"depth": False}, "rgb and depth": {}},
+        {
+            "rgb only": {"depth": False},
+            "rgb and depth": {},
+            "observer at 640x480": {
+                "width": 640,
+                "height": 480,
+                "eye": [-0.8, -3.2, 2.0],
+                "target": [1.6, 0.0, 1.1],
+                "depth": False,
+            },
+        },
         {
             "name": "depth_camera",
             "width": 160,

@@ -149,3 +149,67 @@ def test_ground_truth_hand_moves_with_the_ball_in_phase_a(service: Service) -> N
     assert truth["phase"] == "phase_a" and truth["throw_id"] == 1
     np.testing.assert_allclose(truth["hand"]["position"], truth["ball"]["position"], atol=1e-9)
     np.testing.assert_allclose(truth["hand"]["velocity"], truth["ball"]["velocity"], atol=1e-6)
+
+
+OBSERVER = {"width": 640, "height": 480, "eye": [-0.8, -3.2, 2.0], "target": [1.6, 0.0, 1.1]}
+
+
+def test_observer_image_from_a_users_viewpoint_sees_the_ball(service: Service) -> None:
+    call(service, "start")
+    call(service, "throw", {"seed": 5})
+    call(service, "step", {"n": 70})
+    reply = call(service, "get_camera_image", OBSERVER)
+    assert (reply["width"], reply["height"]) == (640, 480)
+    rgb = cv2.imdecode(np.frombuffer(base64.b64decode(reply["rgb"]), np.uint8), cv2.IMREAD_COLOR)
+    assert rgb.shape == (480, 640, 3)
+    depth = np.frombuffer(base64.b64decode(reply["depth"]), "<f4").reshape(480, 640)
+    # the reply's matrices are the observer's: projecting the true ball through them
+    # lands on a pixel whose depth is the ball's front surface
+    view = np.array(reply["view_matrix"]).reshape(4, 4).T
+    proj = np.array(reply["projection_matrix"]).reshape(4, 4).T
+    ball = np.array(call(service, "get_ground_truth")["ball"]["position"])
+    eye = view @ np.append(ball, 1.0)
+    clip = proj @ eye
+    u = (clip[0] / clip[3] + 1.0) / 2.0 * 640
+    v = (1.0 - clip[1] / clip[3]) / 2.0 * 480
+    assert 0 <= u < 640 and 0 <= v < 480
+    seen = depth[int(v), int(u)]
+    assert seen == pytest.approx(-eye[2] - service.scene.ball.radius, abs=0.02)
+    # a resolution alone keeps the scene camera's pose
+    small = call(service, "get_camera_image", {"width": 80, "height": 60, "depth": False})
+    assert small["view_matrix"] == service.tracker.camera.view_list
+    assert (small["width"], small["height"]) == (80, 60)
+
+
+def test_observer_images_change_nothing(service: Service) -> None:
+    runs = []
+    for observe in (False, True):
+        call(service, "reset", {"seed": 8})
+        call(service, "start")
+        call(service, "throw", {})
+        samples = []
+        for _ in range(40):
+            if observe:
+                call(service, "get_camera_image", {**OBSERVER, "depth": False})
+            samples += call(service, "step", {"n": 1})["tracker"]
+        runs.append(samples)
+    assert runs[0] == runs[1] and runs[0]
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"eye": [0.0, -2.0, 1.0]}, "target"),
+        ({"target": [0.0, 0.0, 1.0]}, "eye"),
+        ({"eye": [0.0, 0.0, 2.0], "target": [0.0, 0.0, 1.0]}, "up"),
+        ({"eye": [1.0, 1.0, 1.0], "target": [1.0, 1.0, 1.0]}, "target"),
+        ({"eye": [1e6, 0.0, 1.0], "target": [0.0, 0.0, 1.0]}, "eye.0"),
+        ({"up": [0.0, 1.0, 0.0]}, "up"),
+        ({"width": 4000}, "width"),
+        ({"height": 5}, "height"),
+        ({"fov_deg": 180.0}, "fov_deg"),
+    ],
+)
+def test_bad_observer_requests_name_their_field(service: Service, body: dict, field: str) -> None:
+    err = refused(service, "get_camera_image", body)
+    assert (err.code, err.field) == ("invalid_argument", field)

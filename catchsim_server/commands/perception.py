@@ -20,6 +20,9 @@ from catchsim_server.constants import Vec3
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import Integral, Request, Response, command
 from catchsim_server.thrower import ReleaseState, Throw, throw_from_release, throw_from_seed
+from catchsim_server.tracker.camera import PinholeCamera
+from catchsim_server.tracker.config import CameraConfig
+from catchsim_server.tracker.render import render_scene
 
 if TYPE_CHECKING:
     from catchsim_server.service import Service
@@ -135,6 +138,22 @@ class ImageRequest(Request):
         None, description="camera name; the scene's camera if omitted"
     )
     depth: bool = Field(True, description="include the depth image")
+    width: Annotated[int, Field(ge=16, le=1920), Integral] | None = Field(
+        None, description="image width, px; the camera's if omitted"
+    )
+    height: Annotated[int, Field(ge=12, le=1080), Integral] | None = Field(
+        None, description="image height, px; the camera's if omitted"
+    )
+    eye: Vec3 | None = Field(
+        None,
+        description="observer viewpoint: optical centre, world, m (with target); the "
+        "camera's pose if omitted. The tracker keeps its own camera",
+    )
+    target: Vec3 | None = Field(None, description="a point the observer looks at, world, m")
+    up: Vec3 | None = Field(None, description="observer's up direction; +z if omitted")
+    fov_deg: Annotated[float, Field(gt=5.0, lt=170.0)] | None = Field(
+        None, description="vertical field of view, deg; the camera's if omitted"
+    )
 
 
 class Intrinsics(BaseModel):
@@ -163,21 +182,49 @@ class ImageResponse(Response):
     projection_matrix: list[float] = Field(description="16 floats, column-major (OpenGL)")
 
 
+def _observer(config: CameraConfig, req: ImageRequest) -> PinholeCamera | None:
+    """The camera a request with a resolution or a viewpoint asks for (None: the scene's)."""
+    if (req.eye is None) != (req.target is None):
+        field = "target" if req.target is None else "eye"
+        raise CommandError("invalid_argument", "give eye and target together", field)
+    if req.up is not None and req.eye is None:
+        raise CommandError("invalid_argument", "up needs eye and target", "up")
+    update: dict[str, Any] = {
+        k: v
+        for k, v in (("width", req.width), ("height", req.height), ("fov_deg", req.fov_deg))
+        if v is not None
+    }
+    if req.eye is not None and req.target is not None:
+        for name in ("eye", "target"):
+            bounded(getattr(req, name), MAX_COORD, name, "m")
+        if req.eye == req.target:
+            raise CommandError("invalid_argument", "eye and target must differ", "target")
+        update.update(position=req.eye, target=req.target, up=req.up or [0.0, 0.0, 1.0])
+    if not update:
+        return None
+    try:
+        return PinholeCamera(config.model_copy(update=update))
+    except ValueError as e:
+        # look_at refuses an up vector along the optical axis
+        raise CommandError("invalid_argument", str(e), "up") from None
+
+
 @command("get_camera_image", ImageRequest, ImageResponse)
 def get_camera_image(s: Service, req: ImageRequest) -> ImageResponse:
-    """RGB and depth of the scene's camera, rendered now (the full scene)."""
+    """RGB and depth of the scene's camera, or of an observer's viewpoint, rendered now."""
     config = s.scene.camera
     if req.name is not None and req.name != config.name:
         raise CommandError(
             "not_found", f"no camera named '{req.name}' (have '{config.name}')", "name"
         )
-    if not config.enabled:
+    observer = _observer(s.tracker.camera.config, req)
+    if observer is None and not config.enabled:
         raise CommandError("failed_precondition", f"camera '{config.name}' is disabled", "name")
-    rgb, depth = s.tracker.image()
+    camera = s.tracker.camera if observer is None else observer
+    rgb, depth = render_scene(s.world.client_id, camera)
     ok, png = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     if not ok:
         raise CommandError("internal", "PNG encoding failed")
-    camera = s.tracker.camera
     return ImageResponse(
         name=config.name,
         width=camera.width,

@@ -301,9 +301,31 @@ class Client:
         """Tracker samples reported at ``since_step`` or later, and the current step."""
         return self.call("get_tracker_samples", since_step=since_step)
 
-    def camera_image(self, name: str | None = None, depth: bool = True) -> dict[str, Any]:
-        """The scene camera's RGB (base64 PNG) and depth (base64 float32, m), rendered now."""
-        return self.call("get_camera_image", name=name, depth=depth)
+    def camera_image(
+        self,
+        name: str | None = None,
+        depth: bool = True,
+        width: int | None = None,
+        height: int | None = None,
+        eye: Sequence[float] | None = None,
+        target: Sequence[float] | None = None,
+        up: Sequence[float] | None = None,
+        fov_deg: float | None = None,
+    ) -> dict[str, Any]:
+        """The scene camera's RGB (base64 PNG) and depth (base64 float32, m), rendered now;
+        with ``width``/``height`` (px) at another resolution, with ``eye`` and ``target``
+        (m, world; ``up``, ``fov_deg`` deg optional) from an observer's viewpoint."""
+        return self.call(
+            "get_camera_image",
+            name=name,
+            depth=depth,
+            width=width,
+            height=height,
+            eye=None if eye is None else [float(v) for v in eye],
+            target=None if target is None else [float(v) for v in target],
+            up=None if up is None else [float(v) for v in up],
+            fov_deg=fov_deg,
+        )
 
     def ground_truth(self) -> dict[str, Any]:
         """True ball and hand state, phase and throw (where the scene allows it)."""
