@@ -116,3 +116,35 @@ def test_catchsim_view_command_records(viewed: EmbeddedServer, tmp_path: Path) -
     assert proc.returncode == 0, out
     assert f"10 frames -> {path}" in out
     assert len(steps_per_entity(path)["/world/arm/links"]) == 10
+
+
+def test_demo_writes_a_video_and_a_recording(viewed: EmbeddedServer, tmp_path: Path) -> None:
+    import csv
+
+    from PIL import Image
+
+    from catchsim_client.cli import main as catchsim_main
+
+    out = tmp_path / "demo"
+    video, rrd = out / "demo.gif", out / "demo.rrd"
+    argv = ["demo", "--connect", viewed.zenoh_endpoint, "--out", str(out)]
+    argv += ["--video", str(video), "--video-every", "3", "--record", str(rrd)]
+    assert catchsim_main(argv) == 0
+    with (out / "steps.csv").open() as f:
+        steps = len(list(csv.DictReader(f)))
+    with Image.open(video) as gif:
+        assert gif.size == (640, 480)
+        assert gif.n_frames == (steps + 2) // 3
+    assert len(steps_per_entity(rrd)["/world/ball"]) == steps
+
+
+def test_video_refuses_other_formats(tmp_path: Path) -> None:
+    import numpy as np
+
+    from catchsim_client.video import write_video
+
+    frame = np.zeros((12, 16, 3), np.uint8)
+    with pytest.raises(ValueError, match="not .gif or .mp4"):
+        write_video([frame], tmp_path / "x.avi", 10.0)
+    with pytest.raises(ValueError, match="no frames"):
+        write_video([], tmp_path / "x.gif", 10.0)

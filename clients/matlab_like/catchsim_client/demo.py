@@ -6,7 +6,9 @@ streamed reads. Without ``--connect`` it starts its own server on free loopback 
 
 Writes to ``--out``: ``steps.csv`` (one row per 10 ms step: time, ball position, joint 1,
 events), ``demo.png`` (ball height and joint 1 against time) and ``summary.md`` (launch and
-outcome).
+outcome). ``--video FILE.gif`` adds what a 640x480 observer camera saw (one frame every
+``--video-every`` steps, at real-time speed), ``--view`` / ``--record FILE.rrd`` the rerun
+view (:mod:`catchsim_client.view`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 
 from catchsim_client import remote_api as vrep
 from catchsim_client.embedded import EmbeddedServer
+from catchsim_client.video import ObserverRecorder, write_video
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,6 +46,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.15,
         help="lateral miss of the throw the arm must make up, m (default 0.15)",
     )
+    parser.add_argument(
+        "--video",
+        metavar="FILE",
+        help="write what happened, seen by a 640x480 observer camera, to FILE.gif or .mp4",
+    )
+    parser.add_argument(
+        "--video-every", type=int, default=2, help="a video frame every N steps (default 2)"
+    )
+    parser.add_argument("--view", action="store_true", help="show the run live in rerun")
+    parser.add_argument("--record", metavar="FILE.rrd", help="record the run for rerun")
 
 
 T = TypeVar("T")
@@ -109,6 +122,13 @@ def _demo(endpoint: str, args: argparse.Namespace) -> int:
         print(f"{'t (s)':>6} {'ball x':>7} {'ball y':>7} {'ball z':>7} {'joint1':>7}  events")
         outcome = "in flight"
         rows: list[tuple[float, float, float, float, float, str]] = []
+        client = vrep._connections[cid].client
+        recorder = None if args.video is None else ObserverRecorder(client)
+        view = None
+        if args.view or args.record:
+            from catchsim_client.view import RerunView
+
+            view = RerunView(client, record=args.record, spawn=args.view)
         for k in range(int(args.flight_time / 0.01) + 40):
             vrep.simxSetJointTargetPosition(cid, joint1, q1 + heading, vrep.simx_opmode_oneshot)
             vrep.simxSynchronousTrigger(cid)
@@ -123,6 +143,10 @@ def _demo(endpoint: str, args: argparse.Namespace) -> int:
                 f"{e['type']} at {e['distance'] * 100:.1f} cm" for e in obs["events"]
             )
             rows.append((obs["time"], p[0], p[1], p[2], q, events))
+            if recorder is not None and k % max(1, args.video_every) == 0:
+                recorder.capture()
+            if view is not None:
+                view.log_step(obs)
             if k % 5 == 0 or events:
                 print(f"{obs['time']:6.2f} {p[0]:7.3f} {p[1]:7.3f} {p[2]:7.3f} {q:7.3f}  {events}")
             if any(e["type"] in ("catch", "floor") for e in obs["events"]):
@@ -130,6 +154,13 @@ def _demo(endpoint: str, args: argparse.Namespace) -> int:
                 break
         print(f"outcome: {'caught' if outcome == 'catch' else outcome}")
         written = _write_outputs(Path(args.out), rows, start, v0, target, outcome)
+        if recorder is not None:
+            fps = 1.0 / (0.01 * max(1, args.video_every))
+            written.append(write_video(recorder.frames, args.video, fps))
+        if view is not None:
+            view.close()
+            if args.record:
+                written.append(Path(args.record))
         print(f"wrote {', '.join(str(path) for path in written)}")
         vrep.simxStopSimulation(cid, blocking)
         return 0

@@ -101,6 +101,7 @@ class RerunView:
         self.camera_every = camera_every
         self.rec = rr.RecordingStream(application_id)
         if record is not None:
+            Path(record).parent.mkdir(parents=True, exist_ok=True)
             self.rec.save(str(record))
         if spawn:
             self.rec.spawn(connect=record is None)
