@@ -26,6 +26,11 @@ caller that follows a server someone else drives.
 
 from __future__ import annotations
 
+import shutil
+import socket
+import subprocess
+import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -34,12 +39,42 @@ import numpy as np
 from numpy.typing import NDArray
 
 from catchsim_client.client import Client
+from catchsim_client.embedded import free_port
 from catchsim_client.images import decode_rgb
 
 BALL_COLOUR = (255, 120, 0)
 TRACKER_COLOUR = (0, 160, 255)
 ARM_COLOUR = (200, 200, 200)
 PREDICTION_COLOUR = (255, 0, 255)
+
+
+def spawn_viewer(startup_timeout: float = 20.0) -> tuple[subprocess.Popen[bytes], str]:
+    """Start a rerun viewer bound to 127.0.0.1 on a free port; returns it and its gRPC URL.
+
+    ``rerun.spawn`` would bind the viewer's server on all interfaces (0.0.0.0:9876), so the
+    viewer is started here with ``--bind 127.0.0.1`` instead.
+    """
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    port = free_port()
+    viewer = subprocess.Popen(
+        [exe, "--bind", "127.0.0.1", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + startup_timeout
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            break
+        except OSError:
+            if viewer.poll() is not None or time.monotonic() > deadline:
+                viewer.kill()
+                raise RuntimeError(
+                    "the rerun viewer did not start (it needs a display); record with "
+                    "--record FILE.rrd and open the file with `rerun FILE.rrd` elsewhere"
+                ) from None
+            time.sleep(0.1)
+    return viewer, f"rerun+http://127.0.0.1:{port}/proxy"
 
 
 def blueprint() -> Any:
@@ -78,7 +113,8 @@ class RerunView:
     record : str or Path, optional
         Write the frames to this ``.rrd`` file instead of a viewer.
     spawn : bool
-        Spawn a rerun viewer (with ``record``: both).
+        Start a rerun viewer, bound to 127.0.0.1 (with ``record``: both); it keeps running
+        after :meth:`close`, as a viewer window does.
     camera_every : int
         Log the camera image every this many steps (0: never).
     application_id : str
@@ -99,12 +135,18 @@ class RerunView:
         self._rr = rr
         self.client = client
         self.camera_every = camera_every
+        if record is None and not spawn:
+            raise ValueError("RerunView: give record (an .rrd file), spawn=True or both")
         self.rec = rr.RecordingStream(application_id)
+        sinks: list[Any] = []
         if record is not None:
             Path(record).parent.mkdir(parents=True, exist_ok=True)
-            self.rec.save(str(record))
+            sinks.append(rr.FileSink(str(record)))
+        self.viewer: subprocess.Popen[bytes] | None = None
         if spawn:
-            self.rec.spawn(connect=record is None)
+            self.viewer, url = spawn_viewer()
+            sinks.append(rr.GrpcSink(url))
+        self.rec.set_sinks(*sinks)
         self.rec.send_blueprint(blueprint())
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._trail: list[list[float]] = []
