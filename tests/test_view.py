@@ -15,6 +15,9 @@ from catchsim_client.client import Client  # noqa: E402
 from catchsim_client.embedded import EmbeddedServer  # noqa: E402
 from catchsim_client.view import RerunView, follow  # noqa: E402
 
+CAUGHT_SEED = 600_000
+"""A throw through the arm's reach (the catch6 tests' seed)."""
+
 
 @pytest.fixture(scope="module")
 def viewed() -> Iterator[EmbeddedServer]:
@@ -148,3 +151,50 @@ def test_video_refuses_other_formats(tmp_path: Path) -> None:
         write_video([frame], tmp_path / "x.avi", 10.0)
     with pytest.raises(ValueError, match="no frames"):
         write_video([], tmp_path / "x.gif", 10.0)
+
+
+def test_a_catch6_trial_logs_every_step_and_every_plan(tmp_path: Path) -> None:
+    from catchsim_client.control.catch6 import (
+        Catch6Controller,
+        demonstration_dmp,
+        xarm6_region,
+    )
+    from catchsim_client.control.strategies import ClassicalStrategy
+    from catchsim_client.experiments.catch6 import idle_steps
+    from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
+    from catchsim_client.experiments.server_trial import ReleaseDetector
+    from catchsim_server.scene import load_scene
+
+    scene = load_scene("catch_6dof")
+    path = tmp_path / "trial.rrd"
+    with (
+        EmbeddedServer("catch_6dof", seed=0, extra_args=["--camera", "ideal"]) as srv,
+        Client.zenoh([srv.zenoh_endpoint]) as client,
+    ):
+        info = client.info()
+        reach, calls = server_reach(client)
+        qdot_max = info["joint_max_velocity"]
+        controller = Catch6Controller(
+            demonstration_dmp(n_dims=len(qdot_max)),
+            reach,
+            qdot_max,
+            xarm6_region(scene.robot.base_position),
+            info["control_dt"],
+        )
+        view = RerunView(client, record=path, camera_every=0)
+        log = run_catch6_trial(
+            client,
+            ClassicalStrategy(5),
+            controller,
+            CAUGHT_SEED,
+            idle_steps(scene),
+            ReleaseDetector(min_samples=5),
+            calls,
+            view,
+        )
+        view.close()
+        client.stop()
+    seen = steps_per_entity(path)
+    assert len(seen["/world/arm/links"]) == len(log.wire_step_s) > 50
+    assert len(log.plan_t) > 3
+    assert len(seen["/world/prediction"]) == len(seen["/world/catch_point"]) == len(log.plan_t)

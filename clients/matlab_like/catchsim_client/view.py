@@ -97,7 +97,7 @@ def blueprint() -> Any:
     )
     return rrb.Blueprint(
         rrb.Horizontal(scene, side, column_shares=[3, 1]),
-        rrb.TimePanel(timeline="step", play_state="following"),
+        rrb.TimePanel(timeline="frame", play_state="following"),
         collapse_panels=True,
     )
 
@@ -166,6 +166,7 @@ class RerunView:
         rr, rec = self._rr, self.rec
         poses = self.client.link_poses()
         step = int(poses["step"])
+        rec.set_time("frame", sequence=self.frames)
         rec.set_time("step", sequence=step)
         rec.set_time("sim_time", duration=float(poses["time"]))
         links = np.array([link["position"] for link in poses["links"]])

@@ -85,6 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=",".join(METHODS),
         help=f"comma-separated subset of {','.join(METHODS)}",
     )
+    parser.add_argument("--view", action="store_true", help="show every throw live in rerun")
+    parser.add_argument("--record", metavar="FILE.rrd", help="record every throw for rerun")
 
 
 def trial_seeds(seed: int, n: int) -> list[int]:
@@ -172,8 +174,14 @@ def run_server(
     seeds: list[int],
     scene: Scene,
     label: str,
+    view_to: tuple[str | None, bool] = (None, False),
 ) -> dict[str, list[Catch6Log]]:
-    """Every method on every seed over zenoh, in synchronous mode."""
+    """Every method on every seed over zenoh, in synchronous mode.
+
+    ``view_to`` is (``.rrd`` path or None, spawn a viewer): with either, every step goes to
+    a :class:`~catchsim_client.view.RerunView` (throws one after another on its ``frame``
+    timeline).
+    """
     from catchsim_client.client import Client
     from catchsim_client.control.catch6 import Catch6Controller, demonstration_dmp, xarm6_region
     from catchsim_client.experiments.catch6_trial import run_catch6_trial, server_reach
@@ -188,6 +196,11 @@ def run_server(
         dt, qdot_max = float(info["control_dt"]), info["joint_max_velocity"]
         reach, calls = server_reach(client)
         dmp = demonstration_dmp(n_dims=len(qdot_max))
+        view = None
+        if view_to[0] is not None or view_to[1]:
+            from catchsim_client.view import RerunView
+
+            view = RerunView(client, record=view_to[0], spawn=view_to[1], camera_every=5)
         bar = tqdm(total=len(methods) * len(seeds), desc=f"catch6 {label}", unit="throw")
         for name, strategy in methods.items():
             logs[name] = []
@@ -195,10 +208,14 @@ def run_server(
                 controller = Catch6Controller(dmp, reach, qdot_max, region, dt)
                 # at 30 Hz phase A has 12 to 21 frames, some out of view: 5 give the median
                 detector = ReleaseDetector(min_samples=5)
-                log = run_catch6_trial(client, strategy, controller, seed, idle, detector, calls)
+                log = run_catch6_trial(
+                    client, strategy, controller, seed, idle, detector, calls, view
+                )
                 logs[name].append(log)
                 bar.update()
         bar.close()
+        if view is not None:
+            view.close()
         client.stop()
     return logs
 
@@ -451,7 +468,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"embedded server ({perception}): zenoh {endpoint}, ready in {startup:.1f} s")
         try:
             tic = time.perf_counter()
-            logs = run_server(endpoint, methods, seeds, scene, perception)
+            record = args.record
+            if record is not None and len(rows_to_run) > 1:
+                record = str(Path(record).with_suffix(f".{perception}.rrd"))
+            logs = run_server(
+                endpoint, methods, seeds, scene, perception, (record, bool(args.view))
+            )
             runs[perception] = ServerRun(logs, time.perf_counter() - tic, startup)
         finally:
             if server is not None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,9 @@ from catchsim_client.experiments.server_trial import (
     record_perception,
     start_throw,
 )
+
+if TYPE_CHECKING:
+    from catchsim_client.view import RerunView
 
 IK_TOLERANCE = 0.01
 """m: a target counts as reachable when the catch-zone centre gets within 1 cm of it,
@@ -154,6 +157,7 @@ def run_catch6_trial(
     idle_steps: int,
     detector: ReleaseDetector | None = None,
     ik_calls: list[float] | None = None,
+    view: RerunView | None = None,
 ) -> Catch6Log:
     """Play one throw on the server with ``strategy`` predicting and ``controller`` moving.
 
@@ -173,6 +177,9 @@ def run_catch6_trial(
     ik_calls : list of float, optional
         The wall-time list :func:`server_reach` fills for ``controller.reach``; the trial's
         share is moved to the log.
+    view : RerunView, optional
+        Gets every step reply and each re-plan's predicted path and catch point (outside
+        the timed parts of the loop).
 
     Returns
     -------
@@ -180,6 +187,8 @@ def run_catch6_trial(
     """
     start = start_throw(client, seed, idle_steps)
     reply, t_start, truth = start.reply, start.t_start, start.truth
+    if view is not None:
+        view.new_throw()
     log = Catch6Log(
         seed=seed, throw_seed=start.throw_seed, inside_aim=start.inside_aim, truth=truth
     )
@@ -226,6 +235,13 @@ def run_catch6_trial(
         client_s.append(toc - tic - ik_spent)
         wire_s.append(wire)
         book.add(reply["tracker"])
+        if view is not None:
+            view.log_step(reply)
+            if plan_t and plan_t[-1] == t:
+                ahead = np.linspace(t, t + 1.2, 121)
+                path = prediction.position(ahead) if prediction is not None else None
+                if path is not None:
+                    view.log_prediction(path[path[:, 2] > 0.0], goals[-1])
         q = np.asarray(reply["joints"]["positions"], dtype=float)
         ee = np.asarray(reply["ee_position"], dtype=float)
         t = float(reply["time"]) - t_start
