@@ -299,7 +299,17 @@ EXAMPLES: dict[str, Examples] = {
         {"samples": [_SAMPLE], "step": 5},
     ),
     "get_camera_image": Examples(
-        {"rgb only": {"depth": False}, "rgb and depth": {}},
+        {
+            "rgb only": {"depth": False},
+            "rgb and depth": {},
+            "observer at 640x480": {
+                "width": 640,
+                "height": 480,
+                "eye": [-0.8, -3.2, 2.0],
+                "target": [1.6, 0.0, 1.1],
+                "depth": False,
+            },
+        },
         {
             "name": "depth_camera",
             "width": 160,
@@ -332,6 +342,25 @@ EXAMPLES: dict[str, Examples] = {
                 "failed_precondition", "camera 'depth_camera' is disabled", "name"
             ),
             "internal": CommandError("internal", "PNG encoding failed"),
+        },
+    ),
+    "get_link_poses": Examples(
+        {"no fields": {}},
+        {
+            "time": 0.5,
+            "step": 50,
+            "links": [
+                {"name": "world", "position": [0.0, 0.0, 0.6], "orientation": [0, 0, 0, 1.0]},
+                {"name": "link1", "position": [0.0, 0.0, 0.867], "orientation": [0, 0, 0, 1.0]},
+                {
+                    "name": "link6",
+                    "position": [0.4091, 0.0, 1.1815],
+                    "orientation": [0.6967, 0.0, 0.7174, 0.0],
+                },
+            ],
+            "ball": [3.6318, -0.3195, 1.6505],
+            "hand": [3.6318, -0.3195, 1.6035],
+            "ee_position": [0.4591, 0.0, 1.183],
         },
     ),
     "get_ground_truth": Examples(

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Creates .venv (Python 3.11) and installs catchsim with the extras given as the first
-# argument, by default learn,dev,cluster (the test suite's: Ray's tests run in it, ~80 MB
-# wheel, ~25 s to install); main.sh asks for learn only, since the headline run needs no Ray.
+# argument, by default learn,dev,cluster,gym,view (the test suite's: the Ray, Gymnasium and
+# rerun tests run in it; Ray ~80 MB, rerun ~170 MB); main.sh asks for learn only, as the
+# headline run needs none of them.
 # Run by main.sh and test.sh; safe to run again (pip skips what is already there).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -18,4 +19,4 @@ if [ ! -x "$root/.venv/bin/python" ]; then
     "$py" -m venv "$root/.venv"
 fi
 "$root/.venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    -c "$root/constraints.txt" -e "$root[${1:-learn,dev,cluster}]"
+    -c "$root/constraints.txt" -e "$root[${1:-learn,dev,cluster,gym,view}]"

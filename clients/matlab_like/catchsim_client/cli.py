@@ -1,6 +1,7 @@
 """``catchsim``: the client's console script.
 
-Subcommands: ``demo``, ``dataset``, ``servers``, ``experiment NAME``; each takes ``--out DIR``,
+Subcommands: ``demo``, ``dataset``, ``servers``, ``view``, ``experiment NAME``; each takes
+``--out DIR``,
 ``--seed N`` and ``--quick``. Modules behind a subcommand are imported only when it runs.
 """
 
@@ -17,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("catchsim_client.demo", "launch a ball at the arm over the remote API, step by step"),
     "dataset": ("catchsim_client.dataset", "export throws: hand tracks, release states, flights"),
     "servers": ("catchsim_client.discovery", "list the servers a zenoh session finds (liveliness)"),
+    "view": ("catchsim_client.view", "follow a running server in rerun (live, or to an .rrd file)"),
 }
 
 

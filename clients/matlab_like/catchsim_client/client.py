@@ -40,6 +40,7 @@ READ_ONLY_COMMANDS = frozenset(
         "get_camera_image",
         "get_ground_truth",
         "add_log",
+        "get_link_poses",
     }
 )
 """Commands that never take the control lease (the registry's non-control ones); any other
@@ -75,6 +76,7 @@ COMMAND_METHODS = {
     "get_ground_truth": "ground_truth",
     "add_log": "add_log",
     "batch": "batch",
+    "get_link_poses": "link_poses",
 }
 """The :class:`Client` method of each registry command (tests hold it to the registry)."""
 
@@ -319,9 +321,31 @@ class Client:
         """Tracker samples reported at ``since_step`` or later, and the current step."""
         return self.call("get_tracker_samples", since_step=since_step)
 
-    def camera_image(self, name: str | None = None, depth: bool = True) -> dict[str, Any]:
-        """The scene camera's RGB (base64 PNG) and depth (base64 float32, m), rendered now."""
-        return self.call("get_camera_image", name=name, depth=depth)
+    def camera_image(
+        self,
+        name: str | None = None,
+        depth: bool = True,
+        width: int | None = None,
+        height: int | None = None,
+        eye: Sequence[float] | None = None,
+        target: Sequence[float] | None = None,
+        up: Sequence[float] | None = None,
+        fov_deg: float | None = None,
+    ) -> dict[str, Any]:
+        """The scene camera's RGB (base64 PNG) and depth (base64 float32, m), rendered now;
+        with ``width``/``height`` (px) at another resolution, with ``eye`` and ``target``
+        (m, world; ``up``, ``fov_deg`` deg optional) from an observer's viewpoint."""
+        return self.call(
+            "get_camera_image",
+            name=name,
+            depth=depth,
+            width=width,
+            height=height,
+            eye=None if eye is None else [float(v) for v in eye],
+            target=None if target is None else [float(v) for v in target],
+            up=None if up is None else [float(v) for v in up],
+            fov_deg=fov_deg,
+        )
 
     def ground_truth(self) -> dict[str, Any]:
         """True ball and hand state, phase and throw (where the scene allows it)."""
@@ -340,6 +364,10 @@ class Client:
             for name, req in calls
         ]
         return self.call("batch", commands=commands)["replies"]
+
+    def link_poses(self) -> dict[str, Any]:
+        """Every robot link's pose, the ball's and the hand's position (m, world) at once."""
+        return self.call("get_link_poses")
 
     # streams ------------------------------------------------------------------------------
     def subscribe_state(self, callback: StateCallback) -> Callable[[], None]:

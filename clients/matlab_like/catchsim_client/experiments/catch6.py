@@ -105,6 +105,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="throw the validation block (the next base seed's throws, never the study's) "
         "to choose parameters such as --switch-k",
     )
+    parser.add_argument(
+        "--view", action="store_true", help="show every throw live in rerun (one server)"
+    )
+    parser.add_argument(
+        "--record", metavar="FILE.rrd", help="record every throw for rerun (one server)"
+    )
     add_shard_arguments(parser)
     parser.set_defaults(switch_k=None)
 
@@ -471,12 +477,19 @@ def run(args: argparse.Namespace) -> int:
         rows_to_run = {"camera": (SCENE, ())}
         if not args.no_ideal:
             rows_to_run["ideal"] = (str(ideal_scene), ("--camera", "ideal"))
-    worker = Catch6Worker(methods, scene)
+    viewing = args.view or args.record is not None
+    if viewing and args.servers not in (None, 1):
+        raise SystemExit("--view/--record: one view follows one server; drop --servers")
     runs: dict[str, ServerRun] = {}
     for perception, (scene_arg, extra) in rows_to_run.items():
+        record = args.record
+        if record is not None and len(rows_to_run) > 1:
+            record = str(Path(record).with_suffix(f".{perception}.rrd"))
+        worker = Catch6Worker(methods, scene, (record, bool(args.view)))
         tic = time.perf_counter()
         spec = ServerSpec(scene_arg, cfg.seed, extra)
-        with open_shards(args, spec, worker, len(methods) * n, SCENE) as openers:
+        shard_args = argparse.Namespace(**{**vars(args), "servers": 1}) if viewing else args
+        with open_shards(shard_args, spec, worker, len(methods) * n, SCENE) as openers:
             startup = time.perf_counter() - tic
             print(f"{perception}: {len(openers)} server(s) ready in {startup:.1f} s")
             tic = time.perf_counter()

@@ -49,6 +49,7 @@ from catchsim_client.experiments.server_trial import (
 from catchsim_client.predictors.parabola import Parabola
 
 if TYPE_CHECKING:
+    from catchsim_client.view import RerunView
     from catchsim_server.scene import Scene
 
 IK_TOLERANCE = 0.01
@@ -184,6 +185,7 @@ def run_catch6_trial(
     idle_steps: int,
     detector: ReleaseDetector | None = None,
     ik_calls: list[float] | None = None,
+    view: RerunView | None = None,
 ) -> Catch6Log:
     """Play one throw on the server with ``strategy`` predicting and ``controller`` moving.
 
@@ -203,6 +205,9 @@ def run_catch6_trial(
     ik_calls : list of float, optional
         The wall-time list :func:`server_reach` fills for ``controller.reach``; the trial's
         share is moved to the log.
+    view : RerunView, optional
+        Gets every step reply and each re-plan's predicted path and catch point (outside
+        the timed parts of the loop).
 
     Returns
     -------
@@ -210,6 +215,8 @@ def run_catch6_trial(
     """
     start = start_throw(client, seed, idle_steps)
     reply, t_start, truth = start.reply, start.t_start, start.truth
+    if view is not None:
+        view.new_throw()
     log = Catch6Log(
         seed=seed, throw_seed=start.throw_seed, inside_aim=start.inside_aim, truth=truth
     )
@@ -256,6 +263,13 @@ def run_catch6_trial(
         client_s.append(toc - tic - ik_spent)
         wire_s.append(wire)
         book.add(reply["tracker"])
+        if view is not None:
+            view.log_step(reply)
+            if plan_t and plan_t[-1] == t:
+                ahead = np.linspace(t, t + 1.2, 121)
+                path = prediction.position(ahead) if prediction is not None else None
+                if path is not None:
+                    view.log_prediction(path[path[:, 2] > 0.0], goals[-1])
         q = np.asarray(reply["joints"]["positions"], dtype=float)
         ee = np.asarray(reply["ee_position"], dtype=float)
         t = float(reply["time"]) - t_start
@@ -314,10 +328,15 @@ class Catch6Worker:
     methods : dict of str to Strategy
     scene : Scene
         The ``catch_6dof`` scene (robot base, camera rate, control step).
+    view_to : tuple of (str or None, bool)
+        ``.rrd`` path or None, spawn a viewer: with either, every step goes to a
+        :class:`~catchsim_client.view.RerunView` (throws one after another on its
+        ``frame`` timeline).
     """
 
     methods: dict[str, Strategy]
     scene: Scene
+    view_to: tuple[str | None, bool] = (None, False)
 
     @contextmanager
     def __call__(self, client: Client) -> Iterator[Callable[[Catch6Trial], Catch6Log]]:
@@ -331,16 +350,27 @@ class Catch6Worker:
         dt, qdot_max = float(info["control_dt"]), info["joint_max_velocity"]
         reach, calls = server_reach(client)
         dmp = demonstration_dmp(n_dims=len(qdot_max))
+        view = None
+        if self.view_to[0] is not None or self.view_to[1]:
+            from catchsim_client.view import RerunView
+
+            view = RerunView(client, record=self.view_to[0], spawn=self.view_to[1], camera_every=5)
 
         def run(trial: Catch6Trial) -> Catch6Log:
             controller = Catch6Controller(dmp, reach, qdot_max, region, dt)
             # at 30 Hz phase A has 12 to 21 frames, some out of view: 5 give the median
             detector = ReleaseDetector(min_samples=5)
             strategy = self.methods[trial.method]
-            log = run_catch6_trial(client, strategy, controller, trial.seed, idle, detector, calls)
+            log = run_catch6_trial(
+                client, strategy, controller, trial.seed, idle, detector, calls, view
+            )
             if trial.count_reachable and log.truth is not None and len(log.q):
                 log.flight_reachable = reachable_samples(reach, region, log.truth, log.q[0])
             return log
 
-        yield run
+        try:
+            yield run
+        finally:
+            if view is not None:
+                view.close()
         client.stop()
