@@ -20,6 +20,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from typing import Any
 
+from catchsim_client.cluster import ray_session
 from catchsim_client.embedded import EmbeddedServer
 from catchsim_client.experiments.shards import (
     Opener,
@@ -31,17 +32,6 @@ from catchsim_client.experiments.shards import (
     TrialWorker,
     client_opener,
 )
-
-MISSING = "--ray needs Ray: pip install 'catchsim[cluster]' (or pip install ray)"
-
-
-def import_ray() -> Any:
-    """The ``ray`` module, or SystemExit naming the extra that brings it."""
-    try:
-        import ray
-    except ImportError:
-        raise SystemExit(MISSING) from None
-    return ray
 
 
 class ShardActor:
@@ -122,27 +112,18 @@ def ray_openers(
     worker : TrialWorker
     n_trials : int
     """
-    ray = import_ray()
-    started = not ray.is_initialized()
-    if started:
-        ray.init(
-            address=None if address == "local" else address,
-            include_dashboard=False,
-            log_to_driver=False,
-        )
-    actors: Sequence[Any] = []
-    try:
-        cpus = int(ray.cluster_resources().get("CPU", 1))
-        n = n_actors or max(1, min(cpus, n_trials))
-        remote = ray.remote(num_cpus=1, max_restarts=0)(ShardActor)
-        actors = [remote.remote(spec, worker) for _ in range(n)]
-        yield [actor_opener(ray, a) for a in actors]
-    finally:
-        for actor in actors:
-            try:
-                ray.get(actor.close.remote(), timeout=30)
-            except Exception:  # noqa: BLE001 - a dead actor has nothing left to close
-                pass
-            ray.kill(actor)
-        if started:
-            ray.shutdown()
+    with ray_session(address) as ray:
+        actors: Sequence[Any] = []
+        try:
+            cpus = int(ray.cluster_resources().get("CPU", 1))
+            n = n_actors or max(1, min(cpus, n_trials))
+            remote = ray.remote(num_cpus=1, max_restarts=0)(ShardActor)
+            actors = [remote.remote(spec, worker) for _ in range(n)]
+            yield [actor_opener(ray, a) for a in actors]
+        finally:
+            for actor in actors:
+                try:
+                    ray.get(actor.close.remote(), timeout=30)
+                except Exception:  # noqa: BLE001 - a dead actor has nothing left to close
+                    pass
+                ray.kill(actor)

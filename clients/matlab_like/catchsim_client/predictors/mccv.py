@@ -180,24 +180,12 @@ def _train_on_ray(
 ) -> list[TrainResult]:
     """One Ray task per layout batch, each given ``threads`` CPUs; the same function and
     inputs as a pool process gets, so the same results."""
-    try:
-        import ray
-    except ImportError:
-        raise SystemExit("--ray needs Ray: pip install 'catchsim[cluster]'") from None
-    started = not ray.is_initialized()
-    if started:
-        ray.init(
-            address=None if address == "local" else address,
-            include_dashboard=False,
-            log_to_driver=False,
-        )
-    try:
+    from catchsim_client.cluster import ray_session
+
+    with ray_session(address) as ray:
         remote = ray.remote(num_cpus=threads)(_train_task)
         refs = [remote.remote(init, data, options, threads) for init, data in tasks]
         return list(ray.get(refs))
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def run_mccv(
