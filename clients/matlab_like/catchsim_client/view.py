@@ -157,6 +157,9 @@ class RerunView:
     def log_step(self, reply: dict[str, Any] | None = None) -> None:
         """Log the scene as it is now, with a step reply's tracker samples and events.
 
+        A server step already logged is not logged again (no frame): a view that follows
+        another client's steps can read the poses twice between two of its steps.
+
         Parameters
         ----------
         reply : dict, optional
@@ -166,6 +169,8 @@ class RerunView:
         rr, rec = self._rr, self.rec
         poses = self.client.link_poses()
         step = int(poses["step"])
+        if step == self._last_step:
+            return
         rec.set_time("frame", sequence=self.frames)
         rec.set_time("step", sequence=step)
         rec.set_time("sim_time", duration=float(poses["time"]))
