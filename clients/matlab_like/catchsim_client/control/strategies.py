@@ -16,6 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from catchsim_client.predictors.classical import fit_parabola
+from catchsim_client.predictors.fused import (
+    Gaussian,
+    MeasurementNoise,
+    fused_posterior,
+    prior_gate,
+    timing_covariance,
+)
 from catchsim_client.predictors.parabola import Parabola
 from catchsim_server.constants import G
 
@@ -145,3 +152,100 @@ class AnticipationStrategy:
         release = np.asarray(self.release_predictor(obs.phase_a[: self.start_on]), dtype=float)
         t0 = float(obs.flight_t[0]) if len(obs.flight_t) else obs.t
         return Parabola.from_release(release[:3], release[3:], t0, self.g)
+
+
+class FusedStrategy:
+    """The fused method: the network's release state as the prior of a Kalman filter.
+
+    Before the release (from the ``start_on``-th phase-A sample) the prior's parabola,
+    exactly as :class:`AnticipationStrategy` before its switch; from the first flight
+    sample on, the posterior of :func:`~catchsim_client.predictors.fused.fused_posterior`
+    given every flight sample so far. The prior is placed at the middle of the interval
+    between the last phase-A sample and the first flight sample, where the release
+    happened, with :func:`~catchsim_client.predictors.fused.timing_covariance` of that
+    interval added to ``prior_cov``.
+
+    Stateless like the other strategies: each call recomputes the posterior from the
+    observations (one 6 x 6 information solve over the flight samples, tens of
+    microseconds), so one instance serves every trial with no reset.
+
+    Parameters
+    ----------
+    release_predictor : callable
+        ``predict(phase_a (L, 6)) -> (6,)`` release position (m) and velocity (m/s).
+    prior_cov : array_like, shape (6, 6)
+        Covariance of the release predictor's error (m^2, m^2/s, m^2/s^2), e.g.
+        :func:`~catchsim_client.predictors.fused.residual_covariance` of held-out
+        residuals.
+    noise : callable
+        Measurement noise model ``noise(prior, t, z) -> R (n, 3, 3)``:
+        :class:`~catchsim_client.predictors.fused.SnrNoise` (the ideal tracker at its SNR
+        and rate), :class:`~catchsim_client.predictors.fused.CameraNoise` (the depth
+        camera), :class:`~catchsim_client.predictors.fused.FixedNoise` (given sigmas).
+    start_on : int
+        Phase-A samples the release predictor takes, L.
+    gate_samples : int or None
+        None: no gate. Otherwise the first ``gate_samples`` flight samples (fewer while
+        fewer exist) test the prior with
+        :func:`~catchsim_client.predictors.fused.prior_gate`, which inflates its covariance
+        when they disagree with it.
+    gate_probability : float
+        The gate's chi-square quantile.
+    g : float, m/s^2
+    """
+
+    def __init__(
+        self,
+        release_predictor: ReleasePredictor,
+        prior_cov: NDArray[np.float64],
+        noise: MeasurementNoise,
+        start_on: int = 20,
+        gate_samples: int | None = None,
+        gate_probability: float = 0.99,
+        g: float = G,
+    ) -> None:
+        cov = np.asarray(prior_cov, dtype=float)
+        if cov.shape != (6, 6):
+            raise ValueError(f"prior_cov must have shape (6, 6), got {cov.shape}")
+        if gate_samples is not None and gate_samples < 1:
+            raise ValueError(f"gate_samples must be >= 1 or None, got {gate_samples}")
+        self.release_predictor = release_predictor
+        self.prior_cov = cov
+        self.noise = noise
+        self.start_on = start_on
+        self.gate_samples = gate_samples
+        self.gate_probability = gate_probability
+        self.g = g
+
+    def prior(self, obs: Observations) -> Gaussian | None:
+        """The release-state prior of ``obs`` (None before ``start_on`` phase-A samples).
+
+        Before the first flight sample it is referenced at the current tick ``obs.t``
+        with ``prior_cov`` only.
+        """
+        if len(obs.phase_a_t) < self.start_on:
+            return None
+        release = np.asarray(self.release_predictor(obs.phase_a[: self.start_on]), dtype=float)
+        if not len(obs.flight_t):
+            return Gaussian(obs.t, release, self.prior_cov)
+        width = float(obs.flight_t[0] - obs.phase_a_t[-1])
+        cov = self.prior_cov + timing_covariance(release, width, self.g)
+        return Gaussian(float(obs.flight_t[0]) - 0.5 * width, release, cov)
+
+    def posterior(self, obs: Observations) -> Gaussian | None:
+        """The state estimate of ``obs``: the prior, updated by every flight sample."""
+        prior = self.prior(obs)
+        if prior is None or not len(obs.flight_t):
+            return prior
+        R = self.noise(prior.parabola(self.g), obs.flight_t, obs.flight)
+        if self.gate_samples is not None:
+            n = min(self.gate_samples, len(obs.flight_t))
+            factor = prior_gate(
+                prior, obs.flight_t[:n], obs.flight[:n], R[:n], self.gate_probability, self.g
+            )
+            prior = Gaussian(prior.t, prior.mean, factor * prior.cov)
+        return fused_posterior(prior, obs.flight_t, obs.flight, R, self.g)
+
+    def __call__(self, k: int, obs: Observations) -> Parabola | None:
+        estimate = self.posterior(obs)
+        return None if estimate is None else estimate.parabola(self.g)

@@ -1,0 +1,209 @@
+"""The fused estimator: consistency, agreement of its two forms, limits, the strategy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from catchsim_client.control.strategies import (
+    AnticipationStrategy,
+    FusedStrategy,
+    Observations,
+)
+from catchsim_client.predictors.classical import fit_parabola
+from catchsim_client.predictors.fused import (
+    CameraNoise,
+    FixedNoise,
+    FusedFilter,
+    Gaussian,
+    SnrNoise,
+    fused_posterior,
+    prior_gate,
+    residual_covariance,
+    timing_covariance,
+)
+from catchsim_client.predictors.parabola import Parabola
+from catchsim_server.constants import G
+
+RATE = 100.0
+PRIOR_SD = np.array([0.05, 0.03, 0.04, 0.3, 0.15, 0.25])
+SIGMA = np.array([0.02, 0.003, 0.013])
+
+
+def _true_state(rng: np.random.Generator) -> np.ndarray:
+    p = np.array([3.5, 0.0, 1.5]) + rng.uniform(-0.3, 0.3, 3)
+    v = np.array([-5.0, 0.0, 2.0]) + rng.uniform(-0.5, 0.5, 3)
+    return np.concatenate([p, v])
+
+
+def _samples(state: np.ndarray, t_ref: float, t: np.ndarray, rng: np.random.Generator):
+    truth = Parabola.from_release(state[:3], state[3:], t_ref)
+    return truth.position(t) + SIGMA * rng.standard_normal((t.size, 3))
+
+
+def test_nees_within_chi_square_bounds() -> None:
+    """Prior drawn from its own covariance, samples with their own noise: the average
+    normalised estimation error squared over 300 throws lies in its 99 % chi-square band,
+    for the prior alone and after 1, 5 and 30 samples."""
+    rng = np.random.default_rng(3)
+    cov = np.diag(PRIOR_SD**2)
+    n_throws, dof = 300, 6
+    low, high = (chi2.ppf(q, dof * n_throws) / n_throws for q in (0.005, 0.995))
+    for n in (0, 1, 5, 30):
+        nees = []
+        for _ in range(n_throws):
+            x = _true_state(rng)
+            prior = Gaussian(0.5, x + PRIOR_SD * rng.standard_normal(6), cov)
+            t = 0.505 + np.arange(n) / RATE
+            post = fused_posterior(prior, t, _samples(x, 0.5, t, rng), SIGMA)
+            e = post.mean - x
+            nees.append(e @ np.linalg.solve(post.cov, e))
+        assert low <= np.mean(nees) <= high, (n, np.mean(nees), low, high)
+
+
+def test_overconfident_prior_fails_nees() -> None:
+    """The check above can fail: a prior claiming a tenth of its real spread is caught."""
+    rng = np.random.default_rng(4)
+    nees = []
+    for _ in range(200):
+        x = _true_state(rng)
+        prior = Gaussian(0.5, x + PRIOR_SD * rng.standard_normal(6), np.diag((PRIOR_SD / 10) ** 2))
+        e = prior.mean - x
+        nees.append(e @ np.linalg.solve(prior.cov, e))
+    assert np.mean(nees) > chi2.ppf(0.995, 6 * 200) / 200
+
+
+def test_recursive_filter_equals_batch_posterior() -> None:
+    rng = np.random.default_rng(5)
+    x = _true_state(rng)
+    prior = Gaussian(0.5, x + PRIOR_SD * rng.standard_normal(6), np.diag(PRIOR_SD**2))
+    t = 0.505 + np.arange(40) / RATE
+    z = _samples(x, 0.5, t, rng)
+    kf = FusedFilter(prior)
+    for k in range(t.size):
+        kf.update(t[k], z[k], np.diag(SIGMA**2))
+        batch = fused_posterior(prior, t[: k + 1], z[: k + 1], SIGMA)
+        np.testing.assert_allclose(kf.state.mean, batch.mean, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(kf.state.cov, batch.cov, rtol=1e-6, atol=1e-12)
+    kf.reset(prior)
+    np.testing.assert_array_equal(kf.state.mean, prior.mean)
+
+
+def test_posterior_converges_to_the_gravity_fit() -> None:
+    """With many samples the prior's weight vanishes: the posterior tends to the
+    least-squares fit with gravity known, and both to the truth."""
+    rng = np.random.default_rng(6)
+    x = _true_state(rng)
+    prior = Gaussian(0.5, x + 3 * PRIOR_SD, np.diag(PRIOR_SD**2))
+    gaps = []
+    for n in (3, 10, 100, 1000):
+        t = 0.505 + np.linspace(0.0, 0.6, n)
+        z = _samples(x, 0.5, t, rng)
+        post = fused_posterior(prior, t, z, SIGMA).parabola()
+        fit = fit_parabola(t, z, gravity=G)
+        gaps.append(np.linalg.norm(post.position(1.0) - fit.position(1.0)))
+    assert gaps[-1] < 1e-3 and gaps[-1] < gaps[1] < gaps[0]
+
+
+def test_no_samples_gives_the_prior() -> None:
+    prior = Gaussian(0.5, np.arange(6.0), np.eye(6))
+    assert fused_posterior(prior, np.zeros(0), np.zeros((0, 3)), SIGMA) is prior
+
+
+def _observations(n_a: int, n_f: int) -> tuple[Observations, np.ndarray]:
+    """A throw released at 0.503 s, and phase-A states whose mean is its release plus an error."""
+    rng = np.random.default_rng(8)
+    release = np.array([3.4, 0.1, 1.6, -5.2, -0.1, 2.1])
+    truth = Parabola.from_release(release[:3], release[3:], 0.503)
+    t_a = np.arange(51) / RATE
+    t_f = 0.51 + np.arange(n_f) / RATE
+    # The mean of phase A, which the test's release predictor returns, is off by about
+    # one prior standard deviation.
+    phase_a = release + PRIOR_SD * [1, -1, 1, -1, 1, 1] + 0.01 * rng.standard_normal((51, 6))
+    flight = truth.position(t_f) + SIGMA * rng.standard_normal((n_f, 3))
+    t_now = float(t_f[-1]) if n_f else float(t_a[n_a - 1])
+    obs = Observations(t_now, phase_a[:n_a], t_a[:n_a], flight, t_f, truth)
+    return obs, release
+
+
+def _mean_release(phase_a: np.ndarray) -> np.ndarray:
+    return phase_a.mean(axis=0)
+
+
+def test_strategy_before_release_is_the_anticipation_parabola() -> None:
+    fused = FusedStrategy(_mean_release, np.diag(PRIOR_SD**2), FixedNoise(tuple(SIGMA)))
+    anticipation = AnticipationStrategy(_mean_release, switch_after_k=10)
+    assert fused(0, _observations(10, 0)[0]) is None
+    obs, _ = _observations(40, 0)
+    a, f = anticipation(0, obs), fused(0, obs)
+    assert a is not None and f is not None
+    assert f.t0 == a.t0
+    for name in ("p0", "v0", "a"):
+        np.testing.assert_array_equal(getattr(f, name), getattr(a, name))
+
+
+def test_strategy_prior_sits_mid_release_interval_and_improves() -> None:
+    fused = FusedStrategy(_mean_release, np.diag(PRIOR_SD**2), FixedNoise(tuple(SIGMA)))
+    obs, release = _observations(51, 0)
+    obs_f, _ = _observations(51, 20)
+    prior = fused.prior(obs_f)
+    assert prior is not None
+    assert prior.t == pytest.approx(0.505)
+    np.testing.assert_allclose(
+        prior.cov - np.diag(PRIOR_SD**2), timing_covariance(prior.mean, 0.01), atol=1e-15
+    )
+    post = fused.posterior(obs_f)
+    assert post is not None
+    truth_at = Parabola.from_release(release[:3], release[3:], 0.503)
+    err_prior = np.linalg.norm(prior.parabola().position(0.9) - truth_at.position(0.9))
+    err_post = np.linalg.norm(post.parabola().position(0.9) - truth_at.position(0.9))
+    assert err_post < err_prior
+
+
+def test_gate_inflates_only_a_prior_the_samples_reject() -> None:
+    rng = np.random.default_rng(9)
+    x = _true_state(rng)
+    t = 0.505 + np.arange(5) / RATE
+    z = _samples(x, 0.5, t, rng)
+    cov = np.diag(PRIOR_SD**2)
+    assert prior_gate(Gaussian(0.5, x, cov), t, z, SIGMA) == 1.0
+    far = x + np.array([0.5, 0.3, 0.4, 0, 0, 0])
+    assert prior_gate(Gaussian(0.5, far, cov), t, z, SIGMA) > 10.0
+
+
+def test_snr_noise_matches_the_tracker_definition() -> None:
+    """Per axis sigma^2 = mean(x^2) / 10^(snr/10) over the flight samples to the floor."""
+    flight = Parabola.from_release([3.4, 0.2, 1.6], [-5.0, 0.0, 2.0], 0.5)
+    t_first = 0.505
+    t_floor = flight.time_at_height(0.0)
+    t = t_first + np.arange(int((t_floor - t_first) * RATE) + 1) / RATE
+    expected = np.sqrt(np.mean(flight.position(t) ** 2, axis=0) / 1e4)
+    np.testing.assert_allclose(SnrNoise(40.0, RATE).sigma(flight, t_first), expected)
+    R = SnrNoise(40.0, RATE)(flight, t[:4], flight.position(t[:4]))
+    np.testing.assert_allclose(np.sqrt(np.diagonal(R, axis1=1, axis2=2)), np.tile(expected, (4, 1)))
+
+
+def test_camera_noise_is_axial_along_the_optical_axis() -> None:
+    noise = CameraNoise((2.0, -4.0, 1.5), (2.0, 0.0, 1.5), k=1e-3, lateral_k=2e-3)
+    R = noise(None, np.zeros(1), np.array([[2.0, 0.0, 1.5]]))  # type: ignore[arg-type]
+    np.testing.assert_allclose(R[0], np.diag([(8e-3) ** 2, (16e-3) ** 2, (8e-3) ** 2]), atol=1e-12)
+
+
+def test_residual_covariance_is_about_zero() -> None:
+    r = np.tile([1.0, 0, 0, 0, 0, 0], (10, 1))
+    assert residual_covariance(r)[0, 0] == 1.0
+    with pytest.raises(ValueError, match="residuals"):
+        residual_covariance(np.zeros((3, 6)))
+
+
+def test_bad_inputs_are_refused() -> None:
+    with pytest.raises(ValueError, match="prior_cov"):
+        FusedStrategy(_mean_release, np.eye(5), FixedNoise(tuple(SIGMA)))
+    with pytest.raises(ValueError, match="gate_samples"):
+        FusedStrategy(_mean_release, np.eye(6), FixedNoise(tuple(SIGMA)), gate_samples=0)
+    prior = Gaussian(0.5, np.zeros(6), np.eye(6))
+    with pytest.raises(ValueError, match="noise"):
+        fused_posterior(prior, np.zeros(2), np.zeros((2, 3)), np.ones(4))
+    with pytest.raises(ValueError, match="z:"):
+        fused_posterior(prior, np.zeros(2), np.zeros((3, 3)), SIGMA)
