@@ -36,7 +36,7 @@ def test_quick_anticipation_is_reproducible(tmp_path: Path) -> None:
     with (a / "success.csv").open() as fh:
         table = list(csv.DictReader(fh))
     rows = {r["method"]: float(r["success"]) for r in table}
-    assert set(rows) == {"classical", "anticipation", "oracle"}
+    assert set(rows) == {"classical", "anticipation", "oracle", "fused"}
     assert rows["oracle"] >= max(rows["classical"], rows["anticipation"])
     for r in table:
         n, caught = int(r["n"]), int(r["caught"])

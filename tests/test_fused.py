@@ -180,8 +180,8 @@ def test_snr_noise_matches_the_tracker_definition() -> None:
     t = t_first + np.arange(int((t_floor - t_first) * RATE) + 1) / RATE
     expected = np.sqrt(np.mean(flight.position(t) ** 2, axis=0) / 1e4)
     np.testing.assert_allclose(SnrNoise(40.0, RATE).sigma(flight, t_first), expected)
-    R = SnrNoise(40.0, RATE)(flight, t[:4], flight.position(t[:4]))
-    np.testing.assert_allclose(np.sqrt(np.diagonal(R, axis1=1, axis2=2)), np.tile(expected, (4, 1)))
+    sigmas = SnrNoise(40.0, RATE)(flight, t[:4], flight.position(t[:4]))
+    np.testing.assert_allclose(sigmas, np.tile(expected, (4, 1)))
 
 
 def test_camera_noise_is_axial_along_the_optical_axis() -> None:

@@ -48,6 +48,12 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
         "Measures how a network trained on a thrower at one fixed spot does on its own and on "
         "varied throws, against one trained on varied throws.",
     ),
+    "fused": (
+        "catchsim_client.experiments.fused_study",
+        "Measures the fused estimator's consistency (NEES of its prior and posterior), its "
+        "catch-point error against time since release beside the other methods, and its "
+        "success against the better of anticipation and classical.",
+    ),
     "server_catch": (
         "catchsim_client.experiments.server_catch",
         "Measures the catching success of the 3R methods closed over the wire against a served "

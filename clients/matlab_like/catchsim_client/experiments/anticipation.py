@@ -8,8 +8,10 @@
    (tables 3.1 to 3.3: test error against hidden neurons) and plots error against neurons;
 3. simulates the 3R arm catching with the classical method (start sample m), the
    anticipation method (best two-network model, switch sample k) and the oracle
-   (:class:`~catchsim_client.control.oracle.BoundOracle`), at the configured joint speed
-   and at ``--also-qdot`` slower ones, and prints the success table.
+   (:class:`~catchsim_client.control.oracle.BoundOracle`), and with ``--fused`` the fused
+   estimator (:mod:`~catchsim_client.experiments.fused_method`) after them, at the
+   configured joint speed and at ``--also-qdot`` slower ones, and prints the success
+   table.
 
 Writes ``table_3_1_one.{csv,md}``, ``table_3_2_two``, ``table_3_3_four``,
 ``mccv_summary``, ``success`` (n, caught, rate and its 95 % Wilson interval), ``trials.csv``
@@ -30,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from catchsim_client.control.strategies import Strategy
 from catchsim_client.dataset import ThrowDataset, anticipation_arrays
 from catchsim_client.experiments.cache import Training, cached_training
 from catchsim_client.experiments.figures import (
@@ -39,6 +42,7 @@ from catchsim_client.experiments.figures import (
     save_figure,
     trial_counts,
 )
+from catchsim_client.experiments.fused_method import add_fused_argument, fused_strategy
 from catchsim_client.experiments.study import (
     StudyData,
     load_study,
@@ -80,6 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[1.5],
         help="further joint speed limits for the success table, rad/s (default: 1.5)",
     )
+    add_fused_argument(parser)
 
 
 def layout_rows(training: Training) -> list[dict[str, Any]]:
@@ -186,19 +191,28 @@ def plot_success(rows: list[dict[str, Any]], path: Path) -> Path:
 
 
 def success_table(
-    cfg: StudyConfig, data: StudyData, model: Any, speeds: list[float], out: Path
+    cfg: StudyConfig,
+    data: StudyData,
+    model: Any,
+    speeds: list[float],
+    out: Path,
+    fused: Strategy | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Success of the three methods at each joint speed; per-trial CSV; bound checks."""
+    """Success of the three methods (and ``fused``, when given, after them) at each joint
+    speed; per-trial CSV; bound checks."""
     rows: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     for qdot in speeds:
         c = replace(cfg, qdot_max=qdot)
-        rows += run_methods(data.trials, c, standard_strategies(c, model), log, qdot_max=qdot)
+        strategies: dict[str, Strategy] = dict(standard_strategies(c, model))
+        if fused is not None:
+            strategies["fused"] = fused
+        rows += run_methods(data.trials, c, strategies, log, qdot_max=qdot)
     write_trials(out, log)
     caught = {(r["qdot_max"], r["method"], r["trial"]): r["caught"] for r in log}
     checks = {}
     for qdot in speeds:
-        for name in ("classical", "anticipation"):
+        for name in ("classical", "anticipation", *(["fused"] if fused is not None else [])):
             beyond = sum(
                 caught[qdot, name, i] and not caught[qdot, "oracle", i]
                 for i in range(len(data.trials))
@@ -260,7 +274,8 @@ def run(args: argparse.Namespace) -> int:
     write_test_errors(trainings, data.test, cfg.L, out)
 
     speeds = [cfg.qdot_max, *[s for s in args.also_qdot if s != cfg.qdot_max]]
-    rows, checks = success_table(cfg, data, trainings["two"].model, speeds, out)
+    fused = fused_strategy(trainings["two"], data, cfg, cache) if args.fused else None
+    rows, checks = success_table(cfg, data, trainings["two"].model, speeds, out, fused)
     success_md = write_table(rows, out, "success", "Catching success")
     plot_success(rows, out / "success.png")
     gains = {f"{s:g}": gain(rows, s) for s in speeds}

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,8 +46,9 @@ from catchsim_server.tracker.noise import (
 FloatArray = NDArray[np.float64]
 
 MeasurementNoise = Callable[[Parabola, FloatArray, FloatArray], FloatArray]
-"""``noise(prior, t (n,) s, z (n, 3) m) -> R (n, 3, 3) m^2``: covariance of each flight
-sample, given the prior's flight (for models that need the signal) and the samples."""
+"""``noise(prior, t (n,) s, z (n, 3) m) -> R``: the noise of each flight sample, as per-axis
+sigmas ``(n, 3)`` m or covariances ``(n, 3, 3)`` m^2, given the prior's flight (for models
+that need the signal) and the samples."""
 
 
 def _gravity(g: float) -> FloatArray:
@@ -107,8 +109,6 @@ def _as_covariances(noise: ArrayLike, n: int) -> FloatArray:
         out = np.zeros((n, 3, 3))
         out[:, [0, 1, 2], [0, 1, 2]] = sigma**2
         return out
-    if r.shape == (3, 3):
-        return np.broadcast_to(r, (n, 3, 3)).copy()
     if r.shape == (n, 3, 3):
         return r
     raise ValueError(
@@ -170,7 +170,8 @@ def prior_gate(
     prior : Gaussian
     t : array_like, shape (n,), s
     z : array_like, shape (n, 3), m
-    R : array_like, shape (n, 3, 3), m^2
+    R : array_like
+        Sigmas (3,) or (n, 3) m, or covariances (n, 3, 3) m^2.
     probability : float
         Chi-square quantile of the gate.
     g : float, m/s^2
@@ -185,13 +186,22 @@ def prior_gate(
     H, z_hat = _predicted(prior, t, g)
     Hs = H.reshape(-1, 6)
     S = Hs @ prior.cov @ Hs.T
-    R = _as_covariances(R, t.size)
-    for k in range(t.size):
-        S[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] += R[k]
+    r = np.asarray(R, dtype=float)
+    if r.shape in ((3,), (t.size, 3)):
+        S[np.diag_indices_from(S)] += np.broadcast_to(r**2, (t.size, 3)).reshape(-1)
+    else:
+        for k, Rk in enumerate(_as_covariances(r, t.size)):
+            S[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] += Rk
     y = (z - z_hat).reshape(-1)
     nis = float(y @ np.linalg.solve(S, y))
     dof = 3 * t.size
-    return max(1.0, nis / dof) if nis > chi2.ppf(probability, dof) else 1.0
+    return max(1.0, nis / dof) if nis > _chi2_quantile(probability, dof) else 1.0
+
+
+@lru_cache(maxsize=256)
+def _chi2_quantile(probability: float, dof: int) -> float:
+    # scipy's quantile costs ~100 us a call; the gate asks for a handful of values.
+    return float(chi2.ppf(probability, dof))
 
 
 def fused_posterior(
@@ -222,15 +232,26 @@ def fused_posterior(
         raise ValueError(f"z: {z.shape[0]} samples against {t.size} times")
     if t.size == 0:
         return prior
-    W = np.linalg.inv(_as_covariances(R, t.size))
     dt = t - prior.t
     resid = z - 0.5 * _gravity(g) * dt[:, None] ** 2
     info = np.linalg.inv(prior.cov)
-    w0 = W.sum(axis=0)
-    w1 = np.einsum("k,kij->ij", dt, W)
-    w2 = np.einsum("k,kij->ij", dt**2, W)
-    Wr = np.einsum("kij,kj->ki", W, resid)
-    Lam = info + np.block([[w0, w1], [w1, w2]])
+    r = np.asarray(R, dtype=float)
+    if r.shape in ((3,), (t.size, 3)):
+        # Diagonal noise, the common case: the information sums need no 3 x 3 inverses.
+        w = np.broadcast_to(1.0 / r**2, (t.size, 3))
+        w0, w1, w2 = np.diag(w.sum(axis=0)), np.diag(dt @ w), np.diag(dt**2 @ w)
+        Wr = w * resid
+    else:
+        W = np.linalg.inv(_as_covariances(r, t.size))
+        w0 = W.sum(axis=0)
+        w1 = np.einsum("k,kij->ij", dt, W)
+        w2 = np.einsum("k,kij->ij", dt**2, W)
+        Wr = np.einsum("kij,kj->ki", W, resid)
+    Lam = info.copy()
+    Lam[:3, :3] += w0
+    Lam[:3, 3:] += w1
+    Lam[3:, :3] += w1
+    Lam[3:, 3:] += w2
     eta = info @ prior.mean + np.concatenate([Wr.sum(axis=0), dt @ Wr])
     cov = np.linalg.inv(Lam)
     cov = 0.5 * (cov + cov.T)
@@ -305,7 +326,7 @@ class FixedNoise:
     sigma: tuple[float, float, float]
 
     def __call__(self, prior: Parabola, t: FloatArray, z: FloatArray) -> FloatArray:
-        return _as_covariances(np.asarray(self.sigma, dtype=float), t.size)
+        return np.broadcast_to(np.asarray(self.sigma, dtype=float), (t.size, 3))
 
 
 @dataclass(frozen=True)
@@ -337,7 +358,7 @@ class SnrNoise:
         return np.sqrt(np.mean(x**2, axis=0) / 10.0 ** (self.snr_db / 10.0))
 
     def __call__(self, prior: Parabola, t: FloatArray, z: FloatArray) -> FloatArray:
-        return _as_covariances(self.sigma(prior, float(t[0])), t.size)
+        return np.broadcast_to(self.sigma(prior, float(t[0])), (t.size, 3))
 
 
 @dataclass(frozen=True)
