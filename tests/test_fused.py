@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from catchsim_client.cli import main
 from catchsim_client.control.strategies import (
     AnticipationStrategy,
     FusedStrategy,
@@ -173,15 +177,22 @@ def test_gate_inflates_only_a_prior_the_samples_reject() -> None:
 
 
 def test_snr_noise_matches_the_tracker_definition() -> None:
-    """Per axis sigma^2 = mean(x^2) / 10^(snr/10) over the flight samples to the floor."""
-    flight = Parabola.from_release([3.4, 0.2, 1.6], [-5.0, 0.0, 2.0], 0.5)
+    """Per axis sigma^2 = mean(x^2) / 10^(snr/10) over the flight samples to the floor, for
+    a certain prior; an uncertain one adds its spread to the expected power."""
+    release = np.array([3.4, 0.2, 1.6, -5.0, 0.0, 2.0])
+    flight = Parabola.from_release(release[:3], release[3:], 0.5)
     t_first = 0.505
     t_floor = flight.time_at_height(0.0)
     t = t_first + np.arange(int((t_floor - t_first) * RATE) + 1) / RATE
     expected = np.sqrt(np.mean(flight.position(t) ** 2, axis=0) / 1e4)
-    np.testing.assert_allclose(SnrNoise(40.0, RATE).sigma(flight, t_first), expected)
-    sigmas = SnrNoise(40.0, RATE)(flight, t[:4], flight.position(t[:4]))
+    certain = Gaussian(0.5, release, np.zeros((6, 6)))
+    np.testing.assert_allclose(SnrNoise(40.0, RATE).sigma(certain, t_first), expected)
+    sigmas = SnrNoise(40.0, RATE)(certain, t[:4], flight.position(t[:4]))
     np.testing.assert_allclose(sigmas, np.tile(expected, (4, 1)))
+    spread = Gaussian(0.5, release, np.diag([0.0, 0.04**2, 0, 0, 0, 0]))
+    widened = SnrNoise(40.0, RATE).sigma(spread, t_first)
+    assert widened[1] == pytest.approx(np.sqrt(expected[1] ** 2 + 0.04**2 / 1e4))
+    np.testing.assert_allclose(widened[[0, 2]], expected[[0, 2]])
 
 
 def test_camera_noise_is_axial_along_the_optical_axis() -> None:
@@ -207,3 +218,34 @@ def test_bad_inputs_are_refused() -> None:
         fused_posterior(prior, np.zeros(2), np.zeros((2, 3)), np.ones(4))
     with pytest.raises(ValueError, match="z:"):
         fused_posterior(prior, np.zeros(2), np.zeros((3, 3)), SIGMA)
+
+
+def test_full_covariance_path_equals_the_diagonal_one() -> None:
+    rng = np.random.default_rng(10)
+    x = _true_state(rng)
+    prior = Gaussian(0.5, x + PRIOR_SD, np.diag(PRIOR_SD**2))
+    t = 0.505 + np.arange(12) / RATE
+    z = _samples(x, 0.5, t, rng)
+    diagonal = fused_posterior(prior, t, z, SIGMA)
+    full = fused_posterior(prior, t, z, np.tile(np.diag(SIGMA**2), (12, 1, 1)))
+    np.testing.assert_allclose(full.mean, diagonal.mean, atol=1e-12)
+    np.testing.assert_allclose(full.cov, diagonal.cov, rtol=1e-9, atol=1e-15)
+
+
+def test_quick_fused_study_writes_its_tables(tmp_path: Path) -> None:
+    out = tmp_path / "fused"
+    argv = ["experiment", "fused", "--quick", "--out", str(out), "--trials", "8"]
+    assert main([*argv, "--cache", str(tmp_path / "cache"), "--workers", "1"]) == 0
+    with (out / "error_at_0.1s.csv").open() as fh:
+        methods = [r["method"] for r in csv.DictReader(fh)]
+    assert methods == [
+        "classical",
+        "anticipation (network only)",
+        "switching (anticipation, switch k)",
+        "fused",
+    ]
+    with (out / "posterior_nees.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["flight_samples"]) for r in rows] == [1, 3, 5, 10, 30]
+    assert all(float(r["mean_nees"]) > 0 for r in rows)
+    assert (out / "catch_point_error.png").stat().st_size > 0

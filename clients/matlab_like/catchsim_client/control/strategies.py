@@ -237,7 +237,7 @@ class FusedStrategy:
         prior = self.prior(obs)
         if prior is None or not len(obs.flight_t):
             return prior
-        R = self.noise(prior.parabola(self.g), obs.flight_t, obs.flight)
+        R = self.noise(prior, obs.flight_t, obs.flight)
         if self.gate_samples is not None:
             n = min(self.gate_samples, len(obs.flight_t))
             factor = prior_gate(

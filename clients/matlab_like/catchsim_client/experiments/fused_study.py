@@ -5,7 +5,7 @@
 1. **Consistency.** The prior covariance (held-out residuals,
    :mod:`~catchsim_client.experiments.fused_method`) against the network's errors on the
    500 test throws: the mean normalised estimation error squared (NEES) and its 95 %
-   chi-square band, for the full covariance and two simpler choices; and the posterior's
+   chi-square band, for the covariance used and two other choices; and the posterior's
    NEES on the catching trials (40 dB) after 1, 3, 5, 10 and 30 flight samples.
 2. **Catch-point error against time since release**, on the catching trials: for the
    classical fit (start m), the anticipation network alone (no switch), the
@@ -106,15 +106,11 @@ def nees_row(name: str, nees: NDArray[np.float64], dof: int = 6, **columns: Any)
     }
 
 
-def consistency_rows(cov: NDArray[np.float64], errors: NDArray[np.float64]) -> list[dict[str, Any]]:
-    """The prior's NEES on the test throws for the full, block and diagonal covariances."""
-    block = cov.copy()
-    block[:3, 3:] = block[3:, :3] = 0.0
-    return [
-        nees_row("full 6 x 6 (used)", _nees(errors, cov)),
-        nees_row("position / velocity blocks", _nees(errors, block)),
-        nees_row("per axis (diagonal)", _nees(errors, np.diag(np.diag(cov)))),
-    ]
+def consistency_rows(
+    covariances: dict[str, NDArray[np.float64]], errors: NDArray[np.float64]
+) -> list[dict[str, Any]]:
+    """The prior's NEES on the test throws under each candidate covariance."""
+    return [nees_row(name, _nees(errors, cov)) for name, cov in covariances.items()]
 
 
 def _state_at(truth: Parabola, t: float) -> NDArray[np.float64]:
@@ -307,8 +303,14 @@ def run(args: argparse.Namespace) -> int:
     out, cfg, data = study.out, study.cfg, study.data
     training = study.training()
     cov, counts = prior_covariance(training, data.cv, cfg)
+    full, _ = prior_covariance(training, data.cv, cfg, cross=True)
+    candidates = {
+        "position / velocity blocks (used)": cov,
+        "full 6 x 6 (cross block from rows held out from both)": full,
+        "per axis (diagonal)": np.diag(np.diag(cov)),
+    }
     X, Y = anticipation_arrays(data.test, cfg.L)
-    consistency = consistency_rows(cov, training.model.predict(X) - Y)
+    consistency = consistency_rows(candidates, training.model.predict(X) - Y)
     print(write_table(consistency, out, "consistency", "Prior NEES on the test throws"))
 
     fused = fused_strategy(training, data, cfg, study.cache)

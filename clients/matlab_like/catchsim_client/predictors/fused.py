@@ -45,10 +45,10 @@ from catchsim_server.tracker.noise import (
 
 FloatArray = NDArray[np.float64]
 
-MeasurementNoise = Callable[[Parabola, FloatArray, FloatArray], FloatArray]
+MeasurementNoise = Callable[["Gaussian", FloatArray, FloatArray], FloatArray]
 """``noise(prior, t (n,) s, z (n, 3) m) -> R``: the noise of each flight sample, as per-axis
-sigmas ``(n, 3)`` m or covariances ``(n, 3, 3)`` m^2, given the prior's flight (for models
-that need the signal) and the samples."""
+sigmas ``(n, 3)`` m or covariances ``(n, 3, 3)`` m^2, given the prior (for models that need
+the signal) and the samples."""
 
 
 def _gravity(g: float) -> FloatArray:
@@ -325,7 +325,7 @@ class FixedNoise:
 
     sigma: tuple[float, float, float]
 
-    def __call__(self, prior: Parabola, t: FloatArray, z: FloatArray) -> FloatArray:
+    def __call__(self, prior: Gaussian, t: FloatArray, z: FloatArray) -> FloatArray:
         return np.broadcast_to(np.asarray(self.sigma, dtype=float), (t.size, 3))
 
 
@@ -333,9 +333,13 @@ class FixedNoise:
 class SnrNoise:
     """The ideal tracker's AWGN: per axis, ``sigma^2 = mean(x^2) / 10^(snr/10)`` over the flight.
 
-    The tracker measures the power over the whole flight series, which is not known while
-    the ball flies; the prior's predicted flight stands in for it, sampled on the tracker's
-    grid from the first flight sample to the floor (z = 0).
+    The tracker measures the power ``mean(x^2)`` over the whole flight series, which is
+    not known while the ball flies. Its expectation under the prior stands in for it:
+    ``mean_t (x_hat(t)^2 + var x(t))`` along the prior's flight, sampled on the tracker's
+    grid from the first flight sample to the floor (z = 0). The variance term matters
+    only where the signal is small against the prior's spread (the lateral axis of a
+    throw aimed straight at the robot); without it sigma_y is underestimated there, by
+    half in one throw of twenty, and the filter is over-confident.
 
     Parameters
     ----------
@@ -343,21 +347,25 @@ class SnrNoise:
         The tracker's SNR (its specification, not estimated).
     rate_hz : float, Hz
         The tracker's sample rate.
+    g : float, m/s^2
     """
 
     snr_db: float
     rate_hz: float = 100.0
+    g: float = G
 
-    def sigma(self, prior: Parabola, t_first: float) -> FloatArray:
+    def sigma(self, prior: Gaussian, t_first: float) -> FloatArray:
         """Per-axis sigma (3,) m from the prior's flight, first sample at ``t_first`` s."""
-        t_floor = prior.time_at_height(0.0)
+        t_floor = prior.parabola(self.g).time_at_height(0.0)
         if not np.isfinite(t_floor) or t_floor <= t_first:
             t_floor = t_first
         n = int(np.floor((t_floor - t_first) * self.rate_hz + 1e-9)) + 1
-        x = prior.position(t_first + np.arange(n) / self.rate_hz)
-        return np.sqrt(np.mean(x**2, axis=0) / 10.0 ** (self.snr_db / 10.0))
+        t = t_first + np.arange(n) / self.rate_hz
+        H, x = _predicted(prior, t, self.g)
+        var = np.einsum("kij,jl,kil->ki", H, prior.cov, H)
+        return np.sqrt(np.mean(x**2 + var, axis=0) / 10.0 ** (self.snr_db / 10.0))
 
-    def __call__(self, prior: Parabola, t: FloatArray, z: FloatArray) -> FloatArray:
+    def __call__(self, prior: Gaussian, t: FloatArray, z: FloatArray) -> FloatArray:
         return np.broadcast_to(self.sigma(prior, float(t[0])), (t.size, 3))
 
 
@@ -383,7 +391,7 @@ class CameraNoise:
     k: float = KINECT_K
     lateral_k: float = KINECT_LATERAL_K
 
-    def __call__(self, prior: Parabola, t: FloatArray, z: FloatArray) -> FloatArray:
+    def __call__(self, prior: Gaussian, t: FloatArray, z: FloatArray) -> FloatArray:
         rot = camera_rotation(self.camera_position, self.camera_target)
         depth = (z - np.asarray(self.camera_position, dtype=float)) @ rot[:, 2]
         axial, lateral = depth_sigma(depth, self.sigma0, self.k, self.lateral_k)
