@@ -145,8 +145,16 @@ def claims(folder: Path) -> list[str]:
 
 Pair = tuple[tuple[str, ...], dict[str, str], dict[str, str]]
 PAIRS: dict[str, tuple[Pair, ...]] = {
-    "joint_speed": ((("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),),
-    "snr": ((("snr_db",), {"method": "anticipation"}, {"method": "classical"}),),
+    "joint_speed": (
+        (("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),
+        (("qdot_max",), {"method": "fused"}, {"method": "anticipation"}),
+        (("qdot_max",), {"method": "fused"}, {"method": "classical"}),
+    ),
+    "snr": (
+        (("snr_db",), {"method": "anticipation"}, {"method": "classical"}),
+        (("snr_db",), {"method": "fused"}, {"method": "anticipation"}),
+        (("snr_db",), {"method": "fused"}, {"method": "classical"}),
+    ),
     "switching": (
         (
             ("samples",),
