@@ -263,6 +263,7 @@ def comparison_rows(source: Path) -> list[dict[str, Any]]:
         if not path.is_file():
             continue
         log = _read(path)
+        config = json.loads((source / study / "config.json").read_text())["config"]
         oracle_any = [r["caught"] == "1" for r in log if r["method"] == "oracle"]
         for value in dict.fromkeys(r[key] for r in log if r["method"] == "fused"):
             got = {m: _caught(log, key, value, m) for m in ("classical", "anticipation", "fused")}
@@ -278,7 +279,8 @@ def comparison_rows(source: Path) -> list[dict[str, Any]]:
             rows.append(
                 {
                     "study": study,
-                    key if study == "anticipation" else "snr_db": value,
+                    "qdot_max": float(value) if key == "qdot_max" else config["qdot_max"],
+                    "snr_db": float(value) if key == "snr_db" else config["catch_snr_db"],
                     "n": n,
                     "fused": rate["fused"],
                     "fused_ci": f"[{lo:.3f}, {hi:.3f}]",
