@@ -249,3 +249,33 @@ def test_quick_fused_study_writes_its_tables(tmp_path: Path) -> None:
     assert [int(r["flight_samples"]) for r in rows] == [1, 3, 5, 10, 30]
     assert all(float(r["mean_nees"]) > 0 for r in rows)
     assert (out / "catch_point_error.png").stat().st_size > 0
+
+
+def test_held_out_rows_are_the_selected_folds_validation_rows(tmp_path: Path) -> None:
+    """The recomputed split reproduces the sweep's recorded validation error of each
+    selected sub-network on exactly those rows (and not on the training rows)."""
+    from dataclasses import replace
+
+    from catchsim_client.dataset import anticipation_arrays
+    from catchsim_client.experiments.cache import cached_dataset, cached_training
+    from catchsim_client.experiments.fused_method import held_out_rows
+    from catchsim_client.experiments.study_config import QUICK, StudyConfig, throw_distribution
+    from catchsim_client.predictors.fnn import flatten_inputs
+
+    cfg = replace(StudyConfig(), **QUICK)
+    dist, _ = throw_distribution()
+    cv = cached_dataset(tmp_path, cfg.n_cv, 1, dist, cfg.train_snr_db)
+    test = cached_dataset(tmp_path, cfg.n_test, 2, dist, cfg.train_snr_db)
+    training = cached_training(tmp_path, cv, test, "two", cfg.L, cfg.sweep(), 1)
+    rows = held_out_rows(training, cfg.n_cv, cfg)
+    X, Y = anticipation_arrays(cv, cfg.L)
+    X = flatten_inputs(X)
+    for net in training.model.subnets:
+        name = "position" if net.columns == (0, 1, 2) else "velocity"
+        record = next(r for r in training.rows if r["subnet"] == name and r["selected"])
+        scaled = net.y_scale.transform(net.predict(X)) - net.y_scale.transform(Y[:, net.columns])
+        held = np.zeros(cfg.n_cv, dtype=bool)
+        held[rows[name]] = True
+        assert held.sum() == cfg.n_cv // 4
+        assert np.mean(scaled[held] ** 2) == pytest.approx(record["val_mse"], rel=1e-3)
+        assert np.mean(scaled[~held] ** 2) != pytest.approx(record["val_mse"], rel=1e-2)
