@@ -54,6 +54,7 @@ from catchsim_server.dispatch import run_json
 from catchsim_server.registry import CallMeta, prepare
 from catchsim_server.scene import load_scene
 from catchsim_server.service import Service
+from catchsim_server.transports.zenoh_config import open_session
 
 HERE = Path(__file__).resolve().parent
 IDLE_GAP = 4e-4
@@ -150,10 +151,10 @@ def main() -> None:
         )
 
     try:
-        echo_wire = ZenohWire([f"tcp/127.0.0.1:{zport}", f"tcp/127.0.0.1:{pport}"], scene="bench")
+        echo_session = open_session("peer", (), [f"tcp/127.0.0.1:{p}" for p in (zport, pport)])
         time.sleep(0.3)
         queriers = [
-            echo_wire.session.declare_querier(f"bench/echo/{kind}", timeout=5)
+            echo_session.declare_querier(f"bench/echo/{kind}", timeout=5)
             for kind in ("plain", "polled")
         ]
 
@@ -238,7 +239,7 @@ def main() -> None:
         )
         for querier in queriers:
             querier.undeclare()
-        for closable in (echo_wire, echo_http, z0, h0):
+        for closable in (echo_session, echo_http, z0, h0):
             closable.close()
     finally:
         zecho.terminate()
@@ -282,12 +283,12 @@ def main() -> None:
         ("zenoh step / (callback echo + in-process)", f"{z_ratio:.2f} x", "<= 1.3 x"),
         ("zenoh step / (polled echo + in-process)", f"{p_ratio:.2f} x", "tighter floor"),
         ("HTTP step / (FastAPI echo + in-process)", f"{h_ratio:.2f} x", "<= 1.3 x"),
-        ("ZMQ sim.step() / (ZMQ echo + in-process)", f"{q_ratio:.2f} x", "<= 1.3 x"),
         (
             "  same, server with --busy-poll 0",
             f"{med['hstep0'] / (med['hecho0'] + med['local0']):.2f} x",
             "context",
         ),
+        ("ZMQ sim.step() / (ZMQ echo + in-process)", f"{q_ratio:.2f} x", "<= 1.3 x"),
         (
             "catch_6dof over zenoh, 100 Hz, no camera",
             f"{statistics.median(realtime):.1f} x real time (windows: {windows})",
