@@ -284,3 +284,18 @@ def test_the_delayed_oracle_starts_when_the_real_predictor_would() -> None:
     assert perfect_fit(0, _observations(30, 5, truth)) is truth
     with pytest.raises(ValueError):
         DelayedOracle(None, 0)
+
+
+def test_the_fused_filter_takes_each_perception_rows_noise_model() -> None:
+    from catchsim_client.experiments.catch6 import fused_noise
+    from catchsim_client.predictors.fused import CameraNoise, SnrNoise
+    from catchsim_server.scene import load_scene
+
+    scene = load_scene("catch_6dof")
+    camera = fused_noise(scene, "camera")
+    assert isinstance(camera, CameraNoise)
+    assert camera.camera_position == tuple(scene.camera.position)
+    assert camera.k == scene.camera.noise.k
+    ideal = fused_noise(scene, "ideal")
+    assert isinstance(ideal, SnrNoise)
+    assert (ideal.snr_db, ideal.rate_hz) == (40.0, scene.camera.rate_hz)

@@ -53,8 +53,9 @@ from catchsim_client.experiments.tables import write_table, write_trials
 
 if TYPE_CHECKING:
     from catchsim_client.control.strategies import Strategy
+    from catchsim_client.dataset import ThrowDataset
+    from catchsim_client.experiments.cache import Training
     from catchsim_client.experiments.shards import Opener
-    from catchsim_client.predictors.fnn import NumpyFNN
     from catchsim_server.scene import Scene
     from catchsim_server.thrower import ThrowDistribution
 
@@ -73,7 +74,7 @@ the validation throws (``--validation --trials 100 --no-ideal``, camera: k = 5, 
 caught 47, 49, 44, 39; classical 46): past the sixth sample the fit knows more than the
 network (release error ~10 cm, 0.65 m/s). The 3R studies' k = 10 is 0.1 s at 100 Hz but
 0.33 s, half a flight, at 30 Hz."""
-METHODS = ("classical", "anticipation", "oracle")
+METHODS = ("classical", "anticipation", "fused", "oracle")
 CEILINGS = ("oracle_from_L", "oracle_from_m")
 """Opt-in methods: the true flight from when anticipation (L phase-A samples) or the
 in-flight fit (m flight samples) first predicts; what perfect predictors would catch with
@@ -150,41 +151,59 @@ def study_config(args: argparse.Namespace, scene: Scene) -> StudyConfig:
 
 def train_model(
     cfg: StudyConfig, cache: Path, dist: ThrowDistribution, ray: str | None = None
-) -> tuple[NumpyFNN, dict[str, Any]]:
+) -> tuple[Training, ThrowDataset]:
     """The two-network FNN on this thrower at the camera rate, line-fit velocities (cached;
-    trained on the Ray cluster at ``ray`` if given)."""
+    trained on the Ray cluster at ``ray`` if given), and the cross-validation set it was
+    trained on (the fused prior's held-out residuals come from it)."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
     cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
     test = cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
     print(f"two-network FNN for {SCENE} at {cfg.rate_hz:g} Hz, L = {cfg.L} (cache {cache})")
+    cv_fit = with_fit_velocities(cv)
     t = cached_training(
-        cache,
-        with_fit_velocities(cv),
-        with_fit_velocities(test),
-        "two",
-        cfg.L,
-        cfg.sweep(),
-        cfg.train_workers,
-        ray,
+        cache, cv_fit, with_fit_velocities(test), "two", cfg.L, cfg.sweep(), cfg.train_workers, ray
     )
-    return t.model, {"best_layout": t.best_layout, **t.test_errors}
+    return t, cv_fit
 
 
-def strategies(cfg: StudyConfig, model: NumpyFNN) -> dict[str, Strategy]:
-    """Classical, anticipation, the true flight and its timing ceilings (stateless, shared
-    by every throw)."""
+def fused_noise(scene: Scene, perception: str) -> Any:
+    """The fused filter's measurement noise for a perception row: the depth camera's model
+    at the scene's camera pose (``camera``, ``connected``), or 40 dB AWGN at the camera's
+    rate (``ideal``)."""
+    from catchsim_client.predictors.fused import CameraNoise, SnrNoise
+
+    cam = scene.camera
+    if perception == "ideal":
+        return SnrNoise(40.0, float(cam.rate_hz))
+    (px, py, pz), (tx, ty, tz), noise = cam.position, cam.target, cam.noise
+    return CameraNoise((px, py, pz), (tx, ty, tz), noise.sigma0, noise.k, noise.lateral_k)
+
+
+def strategies(
+    cfg: StudyConfig, training: Training, cv: ThrowDataset, noise: Any
+) -> dict[str, Strategy]:
+    """Classical, anticipation, fused, the true flight and its timing ceilings (stateless,
+    shared by every throw of a perception row; ``noise``: the fused filter's measurement
+    model, :func:`fused_noise`)."""
     from catchsim_client.control.strategies import (
         AnticipationStrategy,
         ClassicalStrategy,
         DelayedOracle,
+        FusedStrategy,
         OraclePredictor,
     )
+    from catchsim_client.experiments.fused_method import GATE_SAMPLES, prior_covariance
 
+    release = FNNRelease(training.model)
+    prior_cov, _ = prior_covariance(training, cv, cfg)
     return {
         "classical": ClassicalStrategy(cfg.classical_m),
-        "anticipation": AnticipationStrategy(FNNRelease(model), cfg.switch_k, start_on=cfg.L),
+        "anticipation": AnticipationStrategy(release, cfg.switch_k, start_on=cfg.L),
+        "fused": FusedStrategy(
+            release, prior_cov, noise, start_on=cfg.L, gate_samples=GATE_SAMPLES
+        ),
         "oracle": OraclePredictor(),
         "oracle_from_L": DelayedOracle(cfg.L, cfg.switch_k),
         "oracle_from_m": DelayedOracle(None, cfg.classical_m),
@@ -463,8 +482,8 @@ def run(args: argparse.Namespace) -> int:
             f"--methods: unknown {unknown or 'empty list'}; choose from {METHODS + CEILINGS}"
         )
     write_config(cfg, scene.throws, f"scenes/{SCENE}.yaml", out)
-    model, errors = train_model(cfg, cache, scene.throws, args.ray)
-    methods = {k: v for k, v in strategies(cfg, model).items() if k in chosen}
+    training, cv = train_model(cfg, cache, scene.throws, args.ray)
+    errors = {"best_layout": training.best_layout, **training.test_errors}
     seeds = trial_seeds(cfg.seed, n, args.validation)
 
     # perception row -> (scene NAME or PATH, extra server flags); one connected row when
@@ -485,6 +504,8 @@ def run(args: argparse.Namespace) -> int:
         record = args.record
         if record is not None and len(rows_to_run) > 1:
             record = str(Path(record).with_suffix(f".{perception}.rrd"))
+        every = strategies(cfg, training, cv, fused_noise(scene, perception))
+        methods = {k: v for k, v in every.items() if k in chosen}
         worker = Catch6Worker(methods, scene, (record, bool(args.view)))
         tic = time.perf_counter()
         spec = ServerSpec(scene_arg, cfg.seed, extra)

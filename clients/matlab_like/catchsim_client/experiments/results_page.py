@@ -173,7 +173,11 @@ PAIRS: dict[str, tuple[Pair, ...]] = {
             {"method": "anticipation (all data)"},
         ),
     ),
-    "catch6": ((("perception",), {"method": "anticipation"}, {"method": "classical"}),),
+    "catch6": (
+        (("perception",), {"method": "anticipation"}, {"method": "classical"}),
+        (("perception",), {"method": "fused"}, {"method": "anticipation"}),
+        (("perception",), {"method": "fused"}, {"method": "classical"}),
+    ),
     "static_thrower": (
         (
             ("thrower",),
