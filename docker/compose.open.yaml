@@ -13,9 +13,11 @@ services:
     environment:
       CATCHSIM_HTTP_PORT: "8000"
       CATCHSIM_ZENOH_PORT: "7447"
+      CATCHSIM_ZMQ_PORT: "23000"
     ports:
       - "127.0.0.1:8000:8000"
       - "127.0.0.1:7447:7447"
+      - "127.0.0.1:23000:23000"
   tests:
     build:
       context: ..

@@ -2,7 +2,7 @@
 #   CATCHSIM_TOKEN=$(python3 -c 'import secrets; print(secrets.token_hex(16))') \
 #     docker compose -f docker/compose.yaml up --build --exit-code-from tests
 # The server's ports are published on the host's loopback only (127.0.0.1:8000 HTTP,
-# 127.0.0.1:7447 zenoh), and every call must present CATCHSIM_TOKEN.
+# 127.0.0.1:7447 zenoh, 127.0.0.1:23000 CoppeliaSim's ZMQ remote API), and every call must present CATCHSIM_TOKEN.
 # zenoh scouting is multicast-free: the tests connect to the server's endpoint explicitly,
 # since multicast does not cross the bridge network.
 name: catchsim
@@ -16,9 +16,11 @@ services:
       CATCHSIM_TOKEN: ${CATCHSIM_TOKEN:?set CATCHSIM_TOKEN to the token every call must present}
       CATCHSIM_HTTP_PORT: "8000"
       CATCHSIM_ZENOH_PORT: "7447"
+      CATCHSIM_ZMQ_PORT: "23000"
     ports:
       - "127.0.0.1:8000:8000"
       - "127.0.0.1:7447:7447"
+      - "127.0.0.1:23000:23000"
   tests:
     build:
       context: ..

@@ -64,6 +64,7 @@ def test_compose_file_is_consistent() -> None:
         assert key in conftest
     assert env["CATCHSIM_SERVER_ZENOH"] == f"tcp/server:{server_env['CATCHSIM_ZENOH_PORT']}"
     assert args.listen == [f"tcp/0.0.0.0:{server_env['CATCHSIM_ZENOH_PORT']}"]
+    assert args.zmq == ("0.0.0.0", int(server_env["CATCHSIM_ZMQ_PORT"]))
     assert env["CATCHSIM_SERVER_HTTP"] == f"http://server:{args.http[1]}"
     assert services["tests"]["depends_on"]["server"]["condition"] == "service_healthy"
 
@@ -71,7 +72,7 @@ def test_compose_file_is_consistent() -> None:
 def test_compose_publishes_on_loopback_and_requires_the_token() -> None:
     services = _compose()["services"]
     ports = services["server"]["ports"]
-    assert sorted(ports) == ["127.0.0.1:7447:7447", "127.0.0.1:8000:8000"]
+    assert sorted(ports) == ["127.0.0.1:23000:23000", "127.0.0.1:7447:7447", "127.0.0.1:8000:8000"]
     assert "ports" not in services["tests"]
     # the server reads CATCHSIM_TOKEN; compose refuses to start without it, and the tests
     # present the same value
@@ -90,7 +91,11 @@ def test_health_check_probes_the_configured_port() -> None:
     assert "/health" in check[2]
     # the probe and the entrypoint read the same variable, so any port serves and is probed
     for port in ("8000", "9123"):
-        environment = {"CATCHSIM_HTTP_PORT": port, "CATCHSIM_ZENOH_PORT": "7447"}
+        environment = {
+            "CATCHSIM_HTTP_PORT": port,
+            "CATCHSIM_ZENOH_PORT": "7447",
+            "CATCHSIM_ZMQ_PORT": "23000",
+        }
         args = build_parser().parse_args(_server_argv(environment, ["--scene", "catch_6dof"]))
         assert args.http == ("0.0.0.0", int(port))
     assert _env_defaults(server)["CATCHSIM_HTTP_PORT"] == "8000"
@@ -195,7 +200,11 @@ def test_the_open_compose_variant_says_so_explicitly() -> None:
     assert set(services) == {"server", "tests"}
     assert TOKEN_ENV not in services["server"]["environment"]
     assert "CATCHSIM_SERVER_TOKEN" not in services["tests"]["environment"]
-    assert sorted(services["server"]["ports"]) == ["127.0.0.1:7447:7447", "127.0.0.1:8000:8000"]
+    assert sorted(services["server"]["ports"]) == [
+        "127.0.0.1:23000:23000",
+        "127.0.0.1:7447:7447",
+        "127.0.0.1:8000:8000",
+    ]
     for svc in services.values():
         context = (ROOT / "docker" / svc["build"]["context"]).resolve()
         assert context == ROOT

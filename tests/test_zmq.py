@@ -234,6 +234,9 @@ def test_joint_targets_are_followed(stepping: Any) -> None:
     assert sim.getJointPosition(j1) == pytest.approx(0.4, abs=2e-3)
     assert sim.getJointVelocity(j1) == pytest.approx(0.0, abs=1e-2)
     assert sim.getJointVelocity(j2) == pytest.approx(-0.3, abs=1e-2)
+    # the motor's torque, N m: joint 2 carries the arm against gravity
+    torque = sim.getJointForce(j2)
+    assert isinstance(torque, float) and 0.1 < abs(torque) <= 50.0
     sim.setJointPosition(j1, -0.25)  # a teleport: no step needed, and held afterwards
     assert sim.getJointPosition(j1) == pytest.approx(-0.25, abs=1e-12)
     sim.step()

@@ -20,7 +20,6 @@ argument; anything else of the wrong type, or too many arguments, is an
 from __future__ import annotations
 
 import base64
-import logging
 import math
 import struct
 from collections.abc import Callable
@@ -34,16 +33,14 @@ from scipy.spatial.transform import Rotation
 from catchsim_server.errors import CommandError
 from catchsim_server.registry import REGISTRY
 
-log = logging.getLogger(__name__)
-
 Call = Callable[[str, dict[str, Any]], dict[str, Any]]
 """Runs a registry command for the calling client: ``call(name, request) -> response``
 (JSON-ready dicts); raises :class:`~catchsim_server.errors.CommandError`."""
 
 HANDLE_WORLD = -1
 HANDLE_PARENT = -11
-MAX_LOG = 4096
-"""Longest ``addLog`` message kept, characters."""
+MAX_LOG = 1024
+"""Longest ``addLog`` message kept, characters (the ``add_log`` command's limit)."""
 
 SIM_CONSTANTS: dict[str, int] = {
     "handle_world": HANDLE_WORLD,
@@ -531,6 +528,11 @@ def get_joint_velocity(api: Api, args: Args) -> list[Any]:
     return [_joint(api, args)["velocities"][0]]
 
 
+@function("sim", "getJointForce")
+def get_joint_force(api: Api, args: Args) -> list[Any]:
+    return [_joint(api, args)["efforts"][0]]
+
+
 @function("sim", "setJointPosition")
 def set_joint_position(api: Api, args: Args) -> list[Any]:
     handle = args.integer(0, "objectHandle")
@@ -800,13 +802,13 @@ def add_log(api: Api, args: Args) -> list[Any]:
     message = args.string(1, "logMessage")
     args.done()
     level = (
-        logging.ERROR
+        "error"
         if verbosity <= 200 or verbosity == 420
-        else logging.WARNING
+        else "warning"
         if verbosity in (300, 430)
-        else logging.INFO
+        else "info"
     )
-    log.log(level, "[%s] %s", api.caller, message[:MAX_LOG])
+    api.call("add_log", {"message": f"[{api.caller}] {message}"[:MAX_LOG], "level": level})
     return []
 
 
