@@ -15,7 +15,6 @@ import random
 import shutil
 import subprocess
 import sys
-import threading
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -27,7 +26,7 @@ import pytest
 import yaml
 import zenoh
 
-from catchsim_client.embedded import READY, EmbeddedServer, free_port
+from catchsim_client.embedded import EmbeddedServer, free_port, start_until_ready, stop_process
 from catchsim_server.scene import scene_path
 
 SCENE = "catch_6dof"
@@ -158,36 +157,14 @@ class NamespacedServer:
 
     def __enter__(self) -> NamespacedServer:
         env = {k: v for k, v in os.environ.items() if k != "CATCHSIM_TOKEN"}
-        self.process = subprocess.Popen(
-            self.cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
-        )
-        ready = threading.Event()
-        stdout = self.process.stdout
-        assert stdout is not None, "stdout=PIPE gives the process a readable stdout"
-
-        def read() -> None:
-            for line in stdout:
-                self.output.append(line.rstrip())
-                if line.startswith(READY):
-                    ready.set()
-
-        threading.Thread(target=read, daemon=True).start()
-        for _ in range(1200):  # 60 s
-            if ready.wait(0.05):
-                return self
-            if self.process.poll() is not None:
-                break
-        self.__exit__()
-        raise RuntimeError(f"server in {self.host.netns} did not start:\n" + "\n".join(self.output))
+        try:
+            self.process = start_until_ready(self.cmd, env, 60.0, self.output)
+        except RuntimeError as exc:
+            raise RuntimeError(f"server in {self.host.netns}: {exc}") from None
+        return self
 
     def __exit__(self, *exc: object) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        stop_process(self.process)
 
     def in_netns(self, *cmd: str) -> str:
         """Run ``cmd`` in the server's namespace; its stdout."""

@@ -23,6 +23,48 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def start_until_ready(
+    cmd: Sequence[str], env: dict[str, str], timeout: float, output: list[str]
+) -> subprocess.Popen[str]:
+    """Start ``catchsim-server`` by ``cmd`` and wait (up to ``timeout`` s) for its ready line.
+
+    Every line the process prints is appended to ``output``. A process that exits or stays
+    silent past ``timeout`` is stopped, and RuntimeError carries its last 20 lines.
+    """
+    process = subprocess.Popen(
+        list(cmd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
+    )
+    stdout = process.stdout
+    assert stdout is not None, "stdout=PIPE gives the process a readable stdout"
+    ready = threading.Event()
+
+    def read() -> None:
+        for line in stdout:
+            output.append(line.rstrip())
+            if line.startswith(READY):
+                ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    left = timeout
+    while not ready.wait(0.05):
+        if process.poll() is not None or left <= 0:
+            stop_process(process)
+            raise RuntimeError("catchsim-server did not start:\n" + "\n".join(output[-20:]))
+        left -= 0.05
+    return process
+
+
+def stop_process(process: subprocess.Popen[str] | None) -> None:
+    """Terminate ``process`` (kill it if it does not exit within 5 s)."""
+    if process is not None and process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
 class EmbeddedServer:
     """``catchsim-server`` in a subprocess, bound to 127.0.0.1 on free ports.
 
@@ -88,42 +130,12 @@ class EmbeddedServer:
         env.pop("CATCHSIM_TOKEN", None)
         if self.token is not None:
             cmd += ["--token", self.token]
-        self.process = subprocess.Popen(
-            cmd,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            env=env,
-        )
-        stdout = self.process.stdout
-        assert stdout is not None, "stdout=PIPE gives the process a readable stdout"
-        ready = threading.Event()
-
-        def read() -> None:
-            for line in stdout:
-                self.output.append(line.rstrip())
-                if line.startswith(READY):
-                    ready.set()
-
-        threading.Thread(target=read, daemon=True).start()
-        while not ready.wait(0.05):
-            if self.process.poll() is not None or self.startup_timeout <= 0:
-                self.stop()
-                raise RuntimeError(
-                    "catchsim-server did not start:\n" + "\n".join(self.output[-20:])
-                )
-            self.startup_timeout -= 0.05
+        self.process = start_until_ready(cmd, env, self.startup_timeout, self.output)
         return self
 
     def stop(self) -> None:
         """Terminate the server (kill it if it does not exit within 5 s)."""
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        stop_process(self.process)
 
     def __enter__(self) -> EmbeddedServer:
         return self.start()
