@@ -272,3 +272,13 @@ def test_serving_beyond_loopback_needs_a_token_or_the_explicit_flag(
         assert len(warnings) == 1, stderr
         assert warnings[0].startswith("catchsim-server: warning:")
         assert warned in warnings[0] and "no token" in warnings[0]
+
+
+def test_an_embedded_server_that_cannot_start_raises_with_its_output() -> None:
+    from catchsim_client.embedded import EmbeddedServer
+
+    server = EmbeddedServer("no_such_scene")
+    with pytest.raises(RuntimeError, match="did not start") as excinfo:
+        server.start()
+    assert "no_such_scene" in str(excinfo.value)
+    assert server.process is None or server.process.poll() is not None
