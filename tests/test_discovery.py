@@ -9,13 +9,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import yaml
 import zenoh
 
 from catchsim_client.cli import main
-from catchsim_client.discovery import FoundServer, discover_servers, study_servers
+from catchsim_client.discovery import FoundServer, discover_servers, scene_with_id, study_servers
 from catchsim_client.embedded import EmbeddedServer, free_port
-from catchsim_server.scene import scene_path
 
 SCENE = "catch_6dof"
 OFF = ["--camera", "off"]
@@ -32,15 +30,6 @@ def router() -> Iterator[str]:
     session = zenoh.open(conf)
     yield endpoint
     session.close()
-
-
-def _scene_copy(tmp: Path, scene_id: str) -> str:
-    """The default scene under another scene id (its own key space on a shared network)."""
-    data = yaml.safe_load(scene_path(SCENE).read_text())
-    data["id"] = scene_id
-    path = tmp / f"{scene_id}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return str(path)
 
 
 def test_two_servers_are_found_by_liveliness_and_a_token_guards_them() -> None:
@@ -70,7 +59,7 @@ def test_servers_behind_a_router_are_listed_and_a_study_shards_over_them(
     from catchsim_server.scene import load_scene
 
     ideal = ["--camera", "ideal", "--connect", router]
-    second = _scene_copy(tmp_path, f"{SCENE}_2")
+    second = str(scene_with_id(SCENE, f"{SCENE}_2", tmp_path))
     with (
         EmbeddedServer(SCENE, extra_args=ideal) as a,
         EmbeddedServer(second, extra_args=ideal) as b,

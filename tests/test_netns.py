@@ -23,11 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 import zenoh
 
+from catchsim_client.discovery import scene_with_id
 from catchsim_client.embedded import EmbeddedServer, free_port, start_until_ready, stop_process
-from catchsim_server.scene import scene_path
 
 SCENE = "catch_6dof"
 PREFIX = "10.213"
@@ -186,15 +185,6 @@ class NamespacedServer:
         return self.in_netns(sys.executable, "-c", script, self.http_url).strip()
 
 
-def _scene_copy(tmp: Path, scene_id: str) -> str:
-    """The default scene under another scene id (its own key space on a shared network)."""
-    data = yaml.safe_load(scene_path(SCENE).read_text())
-    data["id"] = scene_id
-    path = tmp / f"{scene_id}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return str(path)
-
-
 def _listening(server: NamespacedServer) -> set[str]:
     """Local addresses of the TCP sockets listening in the server's namespace."""
     lines = server.in_netns("ss", "-Htln").splitlines()
@@ -234,7 +224,7 @@ def test_a_study_shards_over_two_servers_in_their_own_network_namespaces(
     from catchsim_server.scene import load_scene
 
     port = int(router.rsplit(":", 1)[1])
-    scenes = [SCENE, _scene_copy(tmp_path, f"{SCENE}_2")]
+    scenes = [SCENE, str(scene_with_id(SCENE, f"{SCENE}_2", tmp_path))]
     worker = Catch6Worker({"oracle": OraclePredictor()}, load_scene(SCENE))
     trials = [Catch6Trial("oracle", s) for s in trial_seeds(0, 4)]
     with (

@@ -22,7 +22,9 @@ import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
+import yaml
 import zenoh
 
 from catchsim_server.transports.zenoh_config import (
@@ -94,6 +96,19 @@ def _alive(session: zenoh.Session, timeout: float) -> set[FoundServer]:
         if parsed is not None:
             found.add(FoundServer(*parsed))
     return found
+
+
+def scene_with_id(scene: str, scene_id: str, folder: Path) -> Path:
+    """A copy of scene ``scene`` (a name in ``scenes/`` or a path) under the id ``scene_id``,
+    written to ``folder``: what each server of a study sharing one zenoh network serves, so
+    that every server has a key space of its own (the id does not enter the simulation)."""
+    from catchsim_server.scene import scene_path
+
+    data = yaml.safe_load(scene_path(scene).read_text())
+    data["id"] = scene_id
+    path = folder / f"{scene_id}.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
 
 
 def study_servers(found: Sequence[FoundServer], scene_id: str) -> list[FoundServer]:
