@@ -193,9 +193,17 @@ def test_mccv_selects_and_reports(archetype, tmp_path):
     for s, name in enumerate(result.subnets):
         folds = result.val_mse[:, s].argmin(axis=1)
         np.testing.assert_array_equal(result.best_fold[:, s], folds)
-        assert result.best_layout[name] == result.neurons[result.test_mse[:, s].argmin()]
+        mean_val = result.val_mse[:, s].mean(axis=1)
+        assert result.best_layout[name] == result.neurons[mean_val.argmin()]
+        tested = result.neurons[result.test_mse[:, s].argmin()]
+        assert result.test_selected_layout[name] == tested
     rows = result.to_rows()
-    assert len(rows) == 2 * n_sub and sum(r["selected"] for r in rows) == n_sub
+    assert len(rows) == 2 * n_sub
+    for protocol in ("clean", "test"):
+        assert sum(r[f"selected_{protocol}"] for r in rows) == n_sub
+    for r in rows:
+        assert r["val_mse"] <= r["val_mse_mean"]
+    assert result.test_selected_errors["velocity_error"] < 0.5
     assert result.test_errors["velocity_error"] < 0.5
 
     path = save_model(tmp_path / "model.npz", result.best_model)
@@ -204,6 +212,8 @@ def test_mccv_selects_and_reports(archetype, tmp_path):
     np.testing.assert_allclose(loaded.predict(Xt[0].ravel()), result.best_model.predict(Xt)[0])
     assert loaded.metadata["data_hash"] == result.best_model.metadata["data_hash"]
     assert loaded.metadata["L"] == 4
+    assert loaded.metadata["selection"] == "clean"
+    assert loaded.metadata["layouts"] == result.best_layout
 
 
 def test_release_errors_are_mean_euclidean():

@@ -272,7 +272,7 @@ def test_held_out_rows_are_the_selected_folds_validation_rows(tmp_path: Path) ->
     X = flatten_inputs(X)
     for net in training.model.subnets:
         name = "position" if net.columns == (0, 1, 2) else "velocity"
-        record = next(r for r in training.rows if r["subnet"] == name and r["selected"])
+        record = next(r for r in training.selected_rows() if r["subnet"] == name)
         scaled = net.y_scale.transform(net.predict(X)) - net.y_scale.transform(Y[:, net.columns])
         held = np.zeros(cfg.n_cv, dtype=bool)
         held[rows[name]] = True

@@ -6,17 +6,23 @@
    throw distribution with the ideal tracker (same thrower and tracker code as the server);
 2. runs the Monte Carlo cross-validation of the one-, two- and four-network archetypes
    (tables 3.1 to 3.3: test error against hidden neurons) and plots error against neurons;
+   every archetype's layouts are chosen by both selection protocols
+   (:mod:`~catchsim_client.predictors.selection`: ``clean``, on validation folds only, and
+   ``test``, the dissertation's), and both are reported;
 3. simulates the 3R arm catching with the classical method (start sample m), the
-   anticipation method (best two-network model, switch sample k) and the oracle
+   anticipation method (the two-network model of ``--selection``, switch sample k; when
+   the other protocol chose different layouts, its model too, as "anticipation
+   (test-selected)" or "anticipation (clean)") and the oracle
    (:class:`~catchsim_client.control.oracle.BoundOracle`), and with ``--fused`` the fused
    estimator (:mod:`~catchsim_client.experiments.fused_method`) after them, at the
    configured joint speed and at ``--also-qdot`` slower ones, and prints the success
    table.
 
 Writes ``table_3_1_one.{csv,md}``, ``table_3_2_two``, ``table_3_3_four``,
-``mccv_summary``, ``success`` (n, caught, rate and its 95 % Wilson interval), ``trials.csv``
-(caught or not per joint speed, method and trial), ``test_errors.csv`` (release errors per
-archetype and test throw), ``error_vs_neurons.png``, ``success.png``, ``config.json`` and
+``mccv_summary`` (per archetype and protocol), ``success`` (n, caught, rate and its 95 %
+Wilson interval), ``trials.csv`` (caught or not per joint speed, method and trial),
+``test_errors.csv`` (release errors per archetype, protocol and test throw),
+``error_vs_neurons.png``, ``success.png``, ``config.json`` and
 ``summary.json`` to ``--out``.
 """
 
@@ -32,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from catchsim_client.control.strategies import Strategy
+from catchsim_client.control.strategies import AnticipationStrategy, Strategy
 from catchsim_client.dataset import ThrowDataset, anticipation_arrays
 from catchsim_client.experiments.cache import Training, cached_training
 from catchsim_client.experiments.figures import (
@@ -43,6 +49,7 @@ from catchsim_client.experiments.figures import (
     trial_counts,
 )
 from catchsim_client.experiments.fused_method import add_fused_argument, fused_strategy
+from catchsim_client.experiments.kinematic_trials import FNNRelease
 from catchsim_client.experiments.study import (
     StudyData,
     load_study,
@@ -58,6 +65,8 @@ from catchsim_client.experiments.study_config import (
     write_config,
 )
 from catchsim_client.experiments.tables import write_table, write_trials
+from catchsim_client.predictors.fnn import NumpyFNN
+from catchsim_client.predictors.selection import PROTOCOLS
 
 ARCHETYPE_TABLES = {"one": "table_3_1_one", "two": "table_3_2_two", "four": "table_3_3_four"}
 DISSERTATION = {
@@ -88,10 +97,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def layout_rows(training: Training) -> list[dict[str, Any]]:
-    """Per (sub-network, neurons): best-fold validation and test errors, RMS by group.
+    """Per (sub-network, neurons): validation and test errors, RMS by group, the picks.
 
-    ``pos_rms`` (m) and ``vel_rms`` (m/s) are the root of the summed per-axis test MSE
-    of the sub-network's position or velocity outputs (NaN where it has none).
+    ``val_mse`` is the best fold's validation MSE (best-of-K), ``val_mse_mean`` the mean
+    over the folds (the clean protocol's criterion); ``test_mse`` and the RMS errors are
+    the best fold's on the test set. ``pos_rms`` (m) and ``vel_rms`` (m/s) are the root of
+    the summed per-axis test MSE of the sub-network's position or velocity outputs (NaN
+    where it has none). ``selected_clean`` and ``selected_test`` mark each protocol's layout.
     """
     rows = []
     for r in training.rows:
@@ -103,6 +115,7 @@ def layout_rows(training: Training) -> list[dict[str, Any]]:
                 "neurons": r["neurons"],
                 "best_fold": r["best_fold"],
                 "val_mse": r["val_mse"],
+                "val_mse_mean": r["val_mse_mean"],
                 "test_mse": r["test_mse"],
                 "pos_rms": _rms(pos),
                 "vel_rms": _rms(vel),
@@ -112,19 +125,25 @@ def layout_rows(training: Training) -> list[dict[str, Any]]:
                     if f"test_rmse_{a}" in r
                 },
                 "epochs": r["epochs"],
-                "selected": r["selected"],
+                "selected_clean": r["selected_clean"],
+                "selected_test": r["selected_test"],
             }
         )
     return rows
 
 
-def summary_row(archetype: str, training: Training) -> dict[str, Any]:
-    """Best layout and test errors beside the dissertation's."""
-    e = training.test_errors
+def summary_row(archetype: str, training: Training, protocol: str) -> dict[str, Any]:
+    """One protocol's layouts and test errors beside the dissertation's; ``used`` marks the
+    protocol whose model the study runs."""
+    chosen = training.protocols[protocol]
+    e = chosen.test_errors
     ref = DISSERTATION[archetype]
     return {
         "archetype": archetype,
-        "best_layout": ", ".join(f"{k} {v}" for k, v in training.best_layout.items()),
+        "protocol": protocol,
+        "selection": PROTOCOLS[protocol],
+        "used": protocol == training.selection,
+        "best_layout": ", ".join(f"{k} {v}" for k, v in chosen.best_layout.items()),
         "position_error_m": e["position_error"],
         "velocity_error_mps": e["velocity_error"],
         "rmse_vx": e["rmse_vx"],
@@ -190,29 +209,49 @@ def plot_success(rows: list[dict[str, Any]], path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def other_protocol_model(training: Training) -> tuple[str, NumpyFNN] | None:
+    """The method name and model of the protocol not in use, when it chose other layouts
+    than the one in use (else its model is the same network and adds nothing)."""
+    (other,) = set(training.protocols) - {training.selection}
+    chosen = training.protocols[other]
+    if chosen.best_layout == training.best_layout:
+        return None
+    return f"anticipation ({'test-selected' if other == 'test' else other})", chosen.model
+
+
 def success_table(
     cfg: StudyConfig,
     data: StudyData,
-    model: Any,
+    model: NumpyFNN,
     speeds: list[float],
     out: Path,
     fused: Strategy | None = None,
+    also: tuple[str, NumpyFNN] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Success of the three methods (and ``fused``, when given, after them) at each joint
-    speed; per-trial CSV; bound checks."""
+    """Success of the three methods at each joint speed, with ``also`` (method name and
+    model: anticipation with another network) after anticipation and ``fused`` after them
+    when given; per-trial CSV; bound checks."""
     rows: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     for qdot in speeds:
         c = replace(cfg, qdot_max=qdot)
-        strategies: dict[str, Strategy] = dict(standard_strategies(c, model))
+        strategies: dict[str, Strategy] = {}
+        for name, strategy in standard_strategies(c, model).items():
+            strategies[name] = strategy
+            if name == "anticipation" and also is not None:
+                release = FNNRelease(also[1])
+                strategies[also[0]] = AnticipationStrategy(release, c.switch_k, start_on=c.L)
         if fused is not None:
             strategies["fused"] = fused
         rows += run_methods(data.trials, c, strategies, log, qdot_max=qdot)
     write_trials(out, log)
     caught = {(r["qdot_max"], r["method"], r["trial"]): r["caught"] for r in log}
+    methods = ["classical", "anticipation"]
+    methods += [also[0]] if also is not None else []
+    methods += ["fused"] if fused is not None else []
     checks = {}
     for qdot in speeds:
-        for name in ("classical", "anticipation", *(["fused"] if fused is not None else [])):
+        for name in methods:
             beyond = sum(
                 caught[qdot, name, i] and not caught[qdot, "oracle", i]
                 for i in range(len(data.trials))
@@ -225,16 +264,24 @@ def write_test_errors(
     trainings: dict[str, Training], test: ThrowDataset, L: int, out: Path
 ) -> Path:
     """``test_errors.csv``: each archetype's release errors throw by throw on the test set
-    (position m, velocity m/s), for paired comparisons of the archetypes."""
+    (position m, velocity m/s) under each selection protocol, for paired comparisons of
+    the archetypes."""
     X, Y = anticipation_arrays(test, L)
     records = []
     for archetype, training in trainings.items():
-        diff = training.model.predict(X) - Y
-        pos, vel = np.linalg.norm(diff[:, :3], axis=1), np.linalg.norm(diff[:, 3:], axis=1)
-        records += [
-            {"archetype": archetype, "throw": i, "position_error_m": p, "velocity_error_mps": v}
-            for i, (p, v) in enumerate(zip(pos, vel, strict=True))
-        ]
+        for protocol, chosen in training.protocols.items():
+            diff = chosen.model.predict(X) - Y
+            pos, vel = np.linalg.norm(diff[:, :3], axis=1), np.linalg.norm(diff[:, 3:], axis=1)
+            records += [
+                {
+                    "archetype": archetype,
+                    "protocol": protocol,
+                    "throw": i,
+                    "position_error_m": p,
+                    "velocity_error_mps": v,
+                }
+                for i, (p, v) in enumerate(zip(pos, vel, strict=True))
+            ]
     path = out / "test_errors.csv"
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, list(records[0]), lineterminator="\n")
@@ -264,25 +311,41 @@ def run(args: argparse.Namespace) -> int:
     for archetype, name in ARCHETYPE_TABLES.items():
         print(f"cross-validation sweep: {archetype} network(s)")
         trainings[archetype] = cached_training(
-            cache, data.cv, data.test, archetype, cfg.L, cfg.sweep(), cfg.train_workers
+            cache,
+            data.cv,
+            data.test,
+            archetype,
+            cfg.L,
+            cfg.sweep(),
+            cfg.train_workers,
+            selection=cfg.selection,
         )
         tables[archetype] = layout_rows(trainings[archetype])
         write_table(tables[archetype], out, name, f"{name}: {archetype} archetype")
-        summary.append(summary_row(archetype, trainings[archetype]))
-    mccv_md = write_table(summary, out, "mccv_summary", "Best layouts and test errors")
+        summary += [summary_row(archetype, trainings[archetype], p) for p in PROTOCOLS]
+    mccv_md = write_table(
+        summary, out, "mccv_summary", "Layouts and test errors per selection protocol"
+    )
     plot_error_vs_neurons(tables, out / "error_vs_neurons.png")
     write_test_errors(trainings, data.test, cfg.L, out)
 
     speeds = [cfg.qdot_max, *[s for s in args.also_qdot if s != cfg.qdot_max]]
     fused = fused_strategy(trainings["two"], data, cfg, cache) if args.fused else None
-    rows, checks = success_table(cfg, data, trainings["two"].model, speeds, out, fused)
+    also = other_protocol_model(trainings["two"])
+    rows, checks = success_table(cfg, data, trainings["two"].model, speeds, out, fused, also)
     success_md = write_table(rows, out, "success", "Catching success")
     plot_success(rows, out / "success.png")
     gains = {f"{s:g}": gain(rows, s) for s in speeds}
     elapsed = time.perf_counter() - start
     (out / "summary.json").write_text(
         json.dumps(
-            {"gains": gains, "bound_checks": checks, "wall_s": elapsed, "source": source},
+            {
+                "gains": gains,
+                "bound_checks": checks,
+                "selection": cfg.selection,
+                "wall_s": elapsed,
+                "source": source,
+            },
             indent=1,
         )
         + "\n"

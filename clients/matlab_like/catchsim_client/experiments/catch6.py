@@ -163,7 +163,15 @@ def train_model(
     print(f"two-network FNN for {SCENE} at {cfg.rate_hz:g} Hz, L = {cfg.L} (cache {cache})")
     cv_fit = with_fit_velocities(cv)
     t = cached_training(
-        cache, cv_fit, with_fit_velocities(test), "two", cfg.L, cfg.sweep(), cfg.train_workers, ray
+        cache,
+        cv_fit,
+        with_fit_velocities(test),
+        "two",
+        cfg.L,
+        cfg.sweep(),
+        cfg.train_workers,
+        ray,
+        cfg.selection,
     )
     return t, cv_fit
 

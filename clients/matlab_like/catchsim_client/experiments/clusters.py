@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
                 cfg.L,
                 sweep,
                 cfg.train_workers,
+                selection=cfg.selection,
             )
             strategies: dict[str, Strategy] = {
                 "classical": base["classical"],

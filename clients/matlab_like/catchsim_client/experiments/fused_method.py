@@ -58,7 +58,8 @@ def held_out_rows(training: Training, n_cv: int, cfg: StudyConfig) -> dict[str, 
     Parameters
     ----------
     training : Training
-        A two-network sweep (sub-networks ``position`` and ``velocity``).
+        A two-network sweep (sub-networks ``position`` and ``velocity``); the layouts of
+        its selection protocol.
     n_cv : int
         Cross-validation throws.
     cfg : StudyConfig
@@ -75,7 +76,7 @@ def held_out_rows(training: Training, n_cv: int, cfg: StudyConfig) -> dict[str, 
     )
     out = {}
     for name in COLUMNS:
-        row = next(r for r in training.rows if r["subnet"] == name and r["selected"])
+        row = next(r for r in training.selected_rows() if r["subnet"] == name)
         out[name] = np.sort(perms[int(row["best_fold"])][n_train:])
     return out
 

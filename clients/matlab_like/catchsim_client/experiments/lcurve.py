@@ -45,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
     }
     rows = []
     for L in QUICK_WINDOWS if cfg.quick else WINDOWS:
-        training = cached_training(cache, cv, test, "one", L, sweep, cfg.train_workers)
+        training = cached_training(
+            cache, cv, test, "one", L, sweep, cfg.train_workers, selection=cfg.selection
+        )
         (row,) = training.rows
         rows.append(
             {

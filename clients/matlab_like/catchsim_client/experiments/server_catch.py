@@ -126,7 +126,7 @@ def train_models(
     for name, (train, held_out) in data.items():
         print(f"two-network FNN for {name} (cached under {cache})")
         t = cached_training(
-            cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers, ray
+            cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers, ray, cfg.selection
         )
         models[name] = t.model
         errors[name] = {"best_layout": t.best_layout, **t.test_errors}

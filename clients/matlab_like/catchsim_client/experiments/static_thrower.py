@@ -51,7 +51,14 @@ def run(args: argparse.Namespace) -> int:
     models = {"varied": study.training()}
     sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(models["varied"].best_layout.values())))}
     models["static"] = cached_training(
-        cache, static.cv, static.test, "two", cfg.L, sweep, cfg.train_workers
+        cache,
+        static.cv,
+        static.test,
+        "two",
+        cfg.L,
+        sweep,
+        cfg.train_workers,
+        selection=cfg.selection,
     )
     base = standard_strategies(cfg, models["varied"].model)
     strategies: dict[str, Strategy] = {

@@ -78,7 +78,8 @@ class StudyRun:
     data: StudyData
 
     def training(self, L: int | None = None, archetype: str = "two") -> Training:
-        """The cached cross-validation sweep of ``archetype`` on this run's data."""
+        """The cached cross-validation sweep of ``archetype`` on this run's data, with the
+        configured selection protocol's model in use."""
         return cached_training(
             self.cache,
             self.data.cv,
@@ -87,6 +88,7 @@ class StudyRun:
             L or self.cfg.L,
             self.cfg.sweep(),
             self.cfg.train_workers,
+            selection=self.cfg.selection,
         )
 
 

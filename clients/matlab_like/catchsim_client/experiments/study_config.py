@@ -83,6 +83,10 @@ class StudyConfig:
         Monte Carlo folds, SCG iteration cap, early-stopping patience.
     workers : int
         Processes for training and trials (results do not depend on it).
+    selection : {"clean", "test"}
+        Selection protocol of the networks the study uses
+        (:mod:`~catchsim_client.predictors.selection`): ``clean`` chooses on validation
+        folds only, ``test`` on the test set as the dissertation did.
     """
 
     seed: int = 0
@@ -102,6 +106,7 @@ class StudyConfig:
     max_iter: int = 5000
     patience: int = 250
     workers: int = 2
+    selection: str = "clean"
     quick: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -147,6 +152,13 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--classical-m", type=int, default=5, help="classical start sample m")
     parser.add_argument("--switch-k", type=int, default=10, help="anticipation switch sample k")
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    parser.add_argument(
+        "--selection",
+        choices=("clean", "test"),
+        default="clean",
+        help="network selection: on validation folds only (clean, default) or on the test "
+        "set as the dissertation did (test)",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> StudyConfig:
@@ -157,6 +169,7 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
         classical_m=args.classical_m,
         switch_k=args.switch_k,
         workers=args.workers,
+        selection=args.selection,
         quick=args.quick,
     )
     if args.quick:

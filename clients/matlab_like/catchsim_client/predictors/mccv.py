@@ -3,10 +3,11 @@
 For each archetype sub-network and each layout (hidden neurons), K folds split the
 cross-validation throws 75/25 into training and validation at random; every fold trains
 one network, scaled on its own training split. Per layout the fold with the lowest
-validation error is kept and its error on the fixed test set is the layout's test error;
-per sub-network the layout with the lowest test error wins. Sub-networks are chosen
-independently, so the two-network archetype may pair, say, 9 position neurons with 7
-velocity neurons.
+validation error is kept. Each sub-network's layout is then chosen by both protocols of
+:mod:`.selection` from the same networks: ``clean`` (the lowest mean validation error,
+before the test set is read) and ``test`` (the lowest test error, the dissertation's).
+Sub-networks are chosen independently, so the two-network archetype may pair, say, 9
+position neurons with 7 velocity neurons.
 
 Errors: validation and test selection use the training objective, the MSE of the scaled
 outputs (MATLAB ``mse`` after ``mapminmax``). Reported errors are in physical units: the
@@ -34,12 +35,14 @@ from .fnn import (
     OUTPUT_NAMES,
     POSITION,
     VELOCITY,
+    Archetype,
     MinMax,
     NumpyFNN,
     Subnet,
     flatten_inputs,
 )
 from .init import nguyen_widrow
+from .selection import best_folds, layouts_on_test, layouts_on_validation
 from .trainer import TrainResult, train
 
 
@@ -70,7 +73,7 @@ def release_errors(Y_pred: NDArray, Y_true: NDArray) -> dict[str, float]:
 
 @dataclass
 class MCCVResult:
-    """Everything a results table needs, as plain arrays.
+    """Everything a results table needs, as plain arrays, under both selection protocols.
 
     Attributes
     ----------
@@ -83,18 +86,30 @@ class MCCVResult:
         Best validation MSE of every fold's network (scaled units).
     epochs, best_epoch : ndarray of int, shape (n_layouts, n_subnets, folds)
     best_fold : ndarray of int, shape (n_layouts, n_subnets)
+        The fold with the lowest validation MSE (both protocols keep it).
     test_mse : ndarray, shape (n_layouts, n_subnets)
         Scaled-output test MSE of each layout's best-fold network.
     test_rmse : ndarray, shape (n_layouts, n_subnets, 6)
         Test RMSE per output (m, m/s) of each best-fold network; NaN where it has no output.
     best_layout : dict of str to int
-        Winning neuron count of each sub-network.
+        Neuron count of each sub-network chosen by the clean protocol (lowest mean
+        validation MSE; :func:`.selection.layouts_on_validation`).
     models : dict of (str, int) to Subnet
         The best-fold network of every (sub-network, neurons).
     best_model : NumpyFNN
-        The winning layouts put together.
+        The clean protocol's layouts put together.
     test_errors : dict of str to float
-        :func:`release_errors` of ``best_model`` on the test set.
+        :func:`release_errors` of ``best_model`` on the test set, computed once, after
+        selection.
+    test_selected_layout : dict of str to int or None
+        The dissertation's layouts (lowest test MSE; :func:`.selection.layouts_on_test`);
+        None when the test MSE is not finite (test targets missing), where that protocol
+        cannot select.
+    test_selected_model : NumpyFNN or None
+        Those layouts put together.
+    test_selected_errors : dict of str to float or None
+        :func:`release_errors` of ``test_selected_model`` on the same test set it was
+        selected on, so biased low.
     wall_time : float
         Seconds spent training.
     options : dict
@@ -113,11 +128,22 @@ class MCCVResult:
     models: dict[tuple[str, int], Subnet]
     best_model: NumpyFNN
     test_errors: dict[str, float]
+    test_selected_layout: dict[str, int] | None
+    test_selected_model: NumpyFNN | None
+    test_selected_errors: dict[str, float] | None
     wall_time: float
     options: dict = field(default_factory=dict)
 
     def to_rows(self) -> list[dict]:
-        """One dict per (sub-network, layout): best fold, errors, epochs; table-ready."""
+        """One dict per (sub-network, layout): best fold, errors, epochs; table-ready.
+
+        Validation columns (scaled-output MSE over the layout's ``folds`` networks):
+        ``val_mse`` is the best fold's, the minimum over folds (best-of-K, biased low);
+        ``val_mse_mean`` the mean, on which the clean protocol selects; ``val_mse_median``
+        the median. ``test_mse`` and ``test_rmse_*`` are the best fold's on the test set.
+        ``selected_clean`` and ``selected_test`` mark the layout each protocol chose.
+        """
+        chosen_by_test = self.test_selected_layout or {}
         rows = []
         for i, h in enumerate(self.neurons):
             for j, name in enumerate(self.subnets):
@@ -128,11 +154,13 @@ class MCCVResult:
                     "neurons": int(h),
                     "best_fold": fold,
                     "val_mse": float(self.val_mse[i, j, fold]),
+                    "val_mse_mean": float(np.mean(self.val_mse[i, j])),
                     "val_mse_median": float(np.median(self.val_mse[i, j])),
                     "test_mse": float(self.test_mse[i, j]),
                     "epochs": int(self.epochs[i, j, fold]),
                     "best_epoch": int(self.best_epoch[i, j, fold]),
-                    "selected": self.best_layout[name] == int(h),
+                    "selected_clean": self.best_layout[name] == int(h),
+                    "selected_test": chosen_by_test.get(name) == int(h),
                 }
                 for k, out in enumerate(OUTPUT_NAMES):
                     if not np.isnan(self.test_rmse[i, j, k]):
@@ -188,6 +216,39 @@ def _train_on_ray(
         return list(ray.get(refs))
 
 
+def _assemble(
+    models: dict[tuple[str, int], Subnet], layout: dict[str, int], protocol: str, metadata: dict
+) -> NumpyFNN:
+    """The sub-networks of ``layout`` as one model; its metadata names the layouts and the
+    selection protocol that chose them."""
+    return NumpyFNN(
+        [models[name, h] for name, h in layout.items()],
+        {**metadata, "layouts": layout, "selection": protocol},
+    )
+
+
+def _test_scores(
+    models: dict[tuple[str, int], Subnet],
+    arch: Archetype,
+    neurons: NDArray[np.int64],
+    Xt: NDArray[np.float64],
+    Y_test: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Test MSE (scaled), shape (n_layouts, n_subnets), and test RMSE per output (m, m/s),
+    shape (n_layouts, n_subnets, 6) with NaN where a sub-network has no output, of every
+    best-fold network."""
+    test_mse = np.zeros((len(neurons), len(arch.subnets)))
+    test_rmse = np.full(test_mse.shape + (6,), np.nan)
+    for i, h in enumerate(neurons):
+        for s, (name, cols) in enumerate(arch.subnets):
+            net = models[name, int(h)]
+            pred = net.predict(Xt)
+            scaled = net.y_scale.transform(pred) - net.y_scale.transform(Y_test[:, cols])
+            test_mse[i, s] = float(np.mean(scaled**2))
+            test_rmse[i, s, list(cols)] = np.sqrt(np.mean((pred - Y_test[:, cols]) ** 2, axis=0))
+    return test_mse, test_rmse
+
+
 def run_mccv(
     X_cv: NDArray,
     Y_cv: NDArray,
@@ -216,7 +277,8 @@ def run_mccv(
     Y_cv : ndarray, shape (N, 6)
         Release position (m) and velocity (m/s).
     X_test, Y_test : ndarray, shapes (M, L, 6) and (M, 6)
-        The fixed test set, never trained on.
+        The fixed test set, never trained on. The clean protocol selects before
+        ``Y_test`` is read; the test-set protocol selects on it.
     archetype : {"one", "two", "four"}
     neurons : iterable of int
         Layouts (hidden neurons) to sweep.
@@ -241,6 +303,12 @@ def run_mccv(
         Train the layout batches as Ray tasks instead (one per batch, ``threads`` CPUs
         each) on the cluster at this address (``auto``, ``local`` or ``ray://...``; needs
         the ``cluster`` extra); ``workers`` is then unused. Same results as the pool.
+
+    Returns
+    -------
+    MCCVResult
+        The clean protocol's model and errors, and the test-set protocol's beside them
+        (:mod:`.selection`), both from the same trained fold networks.
     """
     arch = ARCHETYPES[archetype]
     neurons = np.array(sorted(set(neurons)), dtype=np.int64)
@@ -249,6 +317,9 @@ def run_mccv(
     rng = np.random.default_rng(seed)
     Xc, Xt = flatten_inputs(X_cv), flatten_inputs(X_test)
     Y_cv, Y_test = np.asarray(Y_cv, dtype=float), np.asarray(Y_test, dtype=float)
+    for what, x, y in (("cross-validation", Xc, Y_cv), ("test", Xt, Y_test)):
+        if y.shape != (len(x), 6):
+            raise ValueError(f"{what} targets must have shape ({len(x)}, 6), got {y.shape}")
     perms, n_train = _folds(rng, len(Xc), folds, train_fraction)
     x_scales = [MinMax.fit(Xc[p[:n_train]]) for p in perms]
     y_scales = [MinMax.fit(Y_cv[p[:n_train]]) for p in perms]
@@ -299,26 +370,6 @@ def run_mccv(
             }
     wall_time = time.perf_counter() - start
 
-    best_fold = val_mse.argmin(axis=2)
-    test_mse = np.zeros(shape[:2])
-    test_rmse = np.full(shape[:2] + (6,), np.nan)
-    models: dict[tuple[str, int], Subnet] = {}
-    for i, h in enumerate(neurons):
-        for s, (name, cols) in enumerate(arch.subnets):
-            f = int(best_fold[i, s])
-            net = Subnet(
-                columns=cols,
-                x_scale=x_scales[f],
-                y_scale=y_scales[f].select(cols),
-                **weights_of[i, s, f],
-            )
-            models[name, int(h)] = net
-            pred = net.predict(Xt)
-            scaled = net.y_scale.transform(pred) - net.y_scale.transform(Y_test[:, cols])
-            test_mse[i, s] = float(np.mean(scaled**2))
-            test_rmse[i, s, list(cols)] = np.sqrt(np.mean((pred - Y_test[:, cols]) ** 2, axis=0))
-    winners = test_mse.argmin(axis=0)
-    best_layout = {name: int(neurons[winners[s]]) for s, (name, _) in enumerate(arch.subnets)}
     options = {
         "folds": folds,
         "max_iter": max_iter,
@@ -334,7 +385,6 @@ def run_mccv(
     metadata = {
         "L": int(np.asarray(X_cv).shape[1]),
         "archetype": archetype,
-        "layouts": best_layout,
         "flatten": "sample-major [x y z vx vy vz] per sample",
         "data_hash": data_hash(X_cv, Y_cv),
         "training": options,
@@ -344,10 +394,35 @@ def run_mccv(
             "torch": torch.__version__,
         },
     }
-    best_model = NumpyFNN([models[name, best_layout[name]] for name, _ in arch.subnets], metadata)
+
+    # The clean protocol's whole choice, folds and layouts, is made here from the
+    # validation errors; Y_test is read only after it.
+    best_fold = best_folds(val_mse)
+    models: dict[tuple[str, int], Subnet] = {}
+    for i, h in enumerate(neurons):
+        for s, (name, cols) in enumerate(arch.subnets):
+            f = int(best_fold[i, s])
+            models[name, int(h)] = Subnet(
+                columns=cols,
+                x_scale=x_scales[f],
+                y_scale=y_scales[f].select(cols),
+                **weights_of[i, s, f],
+            )
+    names = [name for name, _ in arch.subnets]
+    best_layout = dict(zip(names, neurons[layouts_on_validation(val_mse)].tolist(), strict=True))
+    best_model = _assemble(models, best_layout, "clean", metadata)
+
+    test_errors = release_errors(best_model.predict(Xt), Y_test)
+    test_mse, test_rmse = _test_scores(models, arch, neurons, Xt, Y_test)
+    test_selected_layout, test_model, test_selected_errors = None, None, None
+    if not np.isnan(test_mse).any():
+        chosen = neurons[layouts_on_test(test_mse)].tolist()
+        test_selected_layout = dict(zip(names, chosen, strict=True))
+        test_model = _assemble(models, test_selected_layout, "test", metadata)
+        test_selected_errors = release_errors(test_model.predict(Xt), Y_test)
     return MCCVResult(
         archetype=archetype,
-        subnets=[name for name, _ in arch.subnets],
+        subnets=names,
         neurons=neurons,
         val_mse=val_mse,
         epochs=epochs,
@@ -358,7 +433,10 @@ def run_mccv(
         best_layout=best_layout,
         models=models,
         best_model=best_model,
-        test_errors=release_errors(best_model.predict(Xt), Y_test),
+        test_errors=test_errors,
+        test_selected_layout=test_selected_layout,
+        test_selected_model=test_model,
+        test_selected_errors=test_selected_errors,
         wall_time=wall_time,
         options=options,
     )
