@@ -286,6 +286,17 @@ def test_the_delayed_oracle_starts_when_the_real_predictor_would() -> None:
         DelayedOracle(None, 0)
 
 
+def test_the_ideal_scene_file_carries_the_snr_power_rule(tmp_path: Path) -> None:
+    from catchsim_client.experiments.catch6 import write_ideal_scene
+    from catchsim_client.experiments.server_catch import write_scene
+    from catchsim_server.scene import load_scene
+
+    for power in ("variation", "measured"):
+        for write in (write_ideal_scene, write_scene):
+            noise = load_scene(write(tmp_path / power, power)).camera.noise
+            assert (noise.model, noise.snr_db, noise.power) == ("snr", 40.0, power)
+
+
 def test_the_fused_filter_takes_each_perception_rows_noise_model() -> None:
     from catchsim_client.experiments.catch6 import fused_noise
     from catchsim_client.predictors.fused import CameraNoise, SnrNoise
@@ -299,3 +310,5 @@ def test_the_fused_filter_takes_each_perception_rows_noise_model() -> None:
     ideal = fused_noise(scene, "ideal")
     assert isinstance(ideal, SnrNoise)
     assert (ideal.snr_db, ideal.rate_hz) == (40.0, scene.camera.rate_hz)
+    assert ideal.power == "variation"
+    assert fused_noise(scene, "ideal", "measured").power == "measured"

@@ -9,8 +9,15 @@ import numpy as np
 import pytest
 
 from catchsim_client import dataset
-from catchsim_client.dataset import ThrowDataset, anticipation_arrays, generate
+from catchsim_client.dataset import (
+    NOISE_STREAM,
+    VELOCITY_WINDOW,
+    ThrowDataset,
+    anticipation_arrays,
+    generate,
+)
 from catchsim_server.thrower import ThrowDistribution, throw_from_seed
+from catchsim_server.tracker.ideal import causal_slope
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +88,9 @@ def test_save_load_round_trip_and_checksum(ds, tmp_path):
     assert manifest["n"] == 40 and manifest["seed"] == 3 and manifest["rate_hz"] == 100.0
     assert manifest["distribution"]["speed"] == [4.0, 7.0]
     assert manifest["arrays"]["phase_a"]["shape"] == list(ds.phase_a.shape)
+    assert manifest["noise"]["setting"] == "sensor" and manifest["noise"]["power"] == "variation"
     back = ThrowDataset.load(tmp_path)
+    assert back.noise == ds.noise
     for name, value in ds.arrays().items():
         np.testing.assert_array_equal(getattr(back, name), value)
     assert back.distribution == ds.distribution
@@ -94,11 +103,70 @@ def test_cli_run_writes_data_and_plots(tmp_path, monkeypatch):
     monkeypatch.setattr(dataset, "scene_distribution", lambda scene: ThrowDistribution())
     parser = argparse.ArgumentParser()
     dataset.add_arguments(parser)
-    args = parser.parse_args(["--throws", "12", "--snr-db", "39", "41"])
+    args = parser.parse_args(["--throws", "12", "--snr-db", "39", "41", "--noise", "dissertation"])
     args.out, args.seed, args.quick = str(tmp_path), 2, False
     assert dataset.run(args) == 0
     back = ThrowDataset.load(tmp_path)
-    assert len(back) == 12 and back.seed == 2
+    assert len(back) == 12 and back.seed == 2 and back.noise["setting"] == "dissertation"
     assert np.all((back.snr_db >= 39) & (back.snr_db <= 41))
     for name in ("hand_x.png", "hand_y.png", "hand_z.png", "landing.png"):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_default_phase_a_velocities_are_the_causal_fit_of_the_noisy_positions(ds):
+    """Finite at every sample; from the window's length on exactly the line fit of the
+    measured positions; before it a fit over the hand resting at its wind-up pose."""
+    assert ds.noise["setting"] == "sensor" and ds.noise["velocity"] == "fit"
+    w, dt = VELOCITY_WINDOW, 1.0 / ds.rate_hz
+    centred = np.arange(w) - (w - 1) / 2
+    for i in range(len(ds)):
+        n = ds.phase_a_len[i]
+        position, velocity = ds.phase_a[i, :n, :3], ds.phase_a[i, :n, 3:]
+        assert np.isfinite(velocity).all()
+        fit = causal_slope(position, dt, w)
+        np.testing.assert_allclose(velocity[w - 1 :], fit[w - 1 :], rtol=1e-9, atol=1e-9)
+        # Undo the first fits from the last to the first: each adds one rest sample.
+        track = np.vstack([np.full((w - 1, 3), np.nan), position])
+        for k in range(w - 2, -1, -1):
+            known = centred[1:] @ track[k + 1 : k + w]
+            track[k] = (velocity[k] * dt * np.sum(centred**2) - known) / centred[0]
+        truth = ds.phase_a_truth[i, :n, :3]
+        sigma = np.sqrt(np.var(truth, axis=0) / 10 ** (ds.snr_db[i] / 10))
+        assert np.all(np.abs(track[: w - 1] - ds.wind_up[i]) < 5 * sigma)
+    # a fit, not truth plus noise: the lag of (w - 1) / 2 samples shows as a bias
+    error = ds.phase_a[:, w:20, 3] - ds.phase_a_truth[:, w:20, 3]
+    assert abs(np.mean(error)) > 10 * np.std(error) / np.sqrt(error.size)
+
+
+def test_the_dissertation_setting_reproduces_its_formula():
+    """Mean-square power per series and the true velocity plus noise, drawn in order from
+    the throw's noise stream: hand positions, hand velocities, ball positions, velocities."""
+    old = generate(6, seed=3, progress=False, noise="dissertation")
+    assert old.noise["power"] == "measured" and old.noise["velocity"] == "noisy_truth"
+    for i in range(len(old)):
+        seed = int(old.seeds[i])
+        throw = throw_from_seed(seed, old.distribution)
+        rng = np.random.default_rng(np.random.SeedSequence((seed, NOISE_STREAM)))
+        snr = rng.uniform(35.0, 45.0)
+        t = np.arange(int(np.floor(throw.duration * 100 + 1e-9)) + 1) / 100
+        position, velocity = throw.ball_state(t)
+        noisy = []
+        for seen in (t <= throw.phase_a_duration, t > throw.phase_a_duration):
+            for truth in (position[seen], velocity[seen]):
+                sigma = np.sqrt(np.mean(truth**2, axis=0) / 10 ** (snr / 10))
+                noisy.append(truth + sigma * rng.standard_normal(truth.shape))
+        n, f = old.phase_a_len[i], old.flight_len[i]
+        assert old.snr_db[i] == pytest.approx(snr, rel=1e-15)
+        np.testing.assert_allclose(old.phase_a[i, :n], np.hstack(noisy[:2]), rtol=1e-12)
+        np.testing.assert_allclose(old.flight[i, :f], noisy[2], rtol=1e-12)
+        np.testing.assert_allclose(old.flight_velocity[i, :f], noisy[3], rtol=1e-12, atol=1e-12)
+
+
+def test_the_settings_differ_only_in_the_noise_and_an_unknown_one_is_refused(ds):
+    old = generate(5, seed=3, progress=False, noise="dissertation")
+    np.testing.assert_array_equal(old.release, ds.release[:5])
+    np.testing.assert_array_equal(old.snr_db, ds.snr_db[:5])
+    np.testing.assert_array_equal(old.phase_a_truth, ds.phase_a_truth[:5, : old.phase_a.shape[1]])
+    assert not np.array_equal(old.phase_a[0, :10], ds.phase_a[0, :10])
+    with pytest.raises(ValueError, match="sensor"):
+        generate(1, seed=0, progress=False, noise="camera")  # type: ignore[arg-type]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 from pathlib import Path
 
@@ -16,7 +17,13 @@ from catchsim_client.control.trial import Trial
 from catchsim_client.experiments import results_page
 from catchsim_client.experiments.cache import cached_dataset
 from catchsim_client.experiments.stats import mcnemar, paired_difference, wilson_interval
-from catchsim_client.experiments.study_config import throw_distribution
+from catchsim_client.experiments.study_config import (
+    StudyConfig,
+    add_common_arguments,
+    config_from_args,
+    describe,
+    throw_distribution,
+)
 from catchsim_client.predictors.parabola import Parabola
 
 
@@ -103,9 +110,29 @@ def test_dataset_cache_keys_on_parameters(tmp_path: Path) -> None:
     first = cached_dataset(tmp_path, 5, 1, dist, 40.0)
     again = cached_dataset(tmp_path, 5, 1, dist, 40.0)
     other = cached_dataset(tmp_path, 5, 2, dist, 40.0)
+    old = cached_dataset(tmp_path, 5, 1, dist, 40.0, noise="dissertation")
     np.testing.assert_array_equal(first.flight, again.flight)
     assert not np.array_equal(first.release, other.release)
-    assert len(list((tmp_path / "datasets").iterdir())) == 2
+    assert first.noise["setting"] == "sensor" and old.noise["setting"] == "dissertation"
+    assert not np.array_equal(first.flight, old.flight)
+    assert len(list((tmp_path / "datasets").iterdir())) == 3
+
+
+def test_the_noise_flag_reaches_the_study_config_and_its_description() -> None:
+    parser = argparse.ArgumentParser()
+    add_common_arguments(parser)
+    configs = {}
+    for argv in ([], ["--noise", "dissertation"]):
+        args = parser.parse_args(argv)
+        args.seed, args.quick = 0, False
+        configs[tuple(argv)] = config_from_args(args)
+    assert configs[()].noise == "sensor" and "variance" in describe(configs[()], "here")
+    old = configs[("--noise", "dissertation")]
+    assert old.noise == "dissertation" and "mean square" in describe(old, "here")
+    with pytest.raises(ValueError, match="sensor"):
+        StudyConfig(noise="camera")  # type: ignore[arg-type]
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--noise", "camera"])
 
 
 def _grazing_trial(offset: float) -> Trial:

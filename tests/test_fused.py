@@ -176,23 +176,54 @@ def test_gate_inflates_only_a_prior_the_samples_reject() -> None:
     assert prior_gate(Gaussian(0.5, far, cov), t, z, SIGMA) > 10.0
 
 
-def test_snr_noise_matches_the_tracker_definition() -> None:
-    """Per axis sigma^2 = mean(x^2) / 10^(snr/10) over the flight samples to the floor, for
-    a certain prior; an uncertain one adds its spread to the expected power."""
-    release = np.array([3.4, 0.2, 1.6, -5.0, 0.0, 2.0])
+def _flight_grid(release: np.ndarray) -> tuple[Parabola, float, np.ndarray]:
     flight = Parabola.from_release(release[:3], release[3:], 0.5)
     t_first = 0.505
     t_floor = flight.time_at_height(0.0)
-    t = t_first + np.arange(int((t_floor - t_first) * RATE) + 1) / RATE
+    return flight, t_first, t_first + np.arange(int((t_floor - t_first) * RATE) + 1) / RATE
+
+
+def test_snr_noise_matches_the_dissertation_definition() -> None:
+    """Per axis sigma^2 = mean(x^2) / 10^(snr/10) over the flight samples to the floor, for
+    a certain prior; an uncertain one adds its spread to the expected power."""
+    release = np.array([3.4, 0.2, 1.6, -5.0, 0.0, 2.0])
+    flight, t_first, t = _flight_grid(release)
     expected = np.sqrt(np.mean(flight.position(t) ** 2, axis=0) / 1e4)
+    measured = SnrNoise(40.0, RATE, power="measured")
     certain = Gaussian(0.5, release, np.zeros((6, 6)))
-    np.testing.assert_allclose(SnrNoise(40.0, RATE).sigma(certain, t_first), expected)
-    sigmas = SnrNoise(40.0, RATE)(certain, t[:4], flight.position(t[:4]))
+    np.testing.assert_allclose(measured.sigma(certain, t_first), expected)
+    sigmas = measured(certain, t[:4], flight.position(t[:4]))
     np.testing.assert_allclose(sigmas, np.tile(expected, (4, 1)))
     spread = Gaussian(0.5, release, np.diag([0.0, 0.04**2, 0, 0, 0, 0]))
-    widened = SnrNoise(40.0, RATE).sigma(spread, t_first)
+    widened = measured.sigma(spread, t_first)
     assert widened[1] == pytest.approx(np.sqrt(expected[1] ** 2 + 0.04**2 / 1e4))
     np.testing.assert_allclose(widened[[0, 2]], expected[[0, 2]])
+
+
+def test_snr_noise_matches_the_tracker_definition() -> None:
+    """Default rule: per axis sigma^2 = var(x) / 10^(snr/10) over the flight samples to the
+    floor. A position spread shifts the whole flight and leaves the variance; a velocity
+    spread adds var(v) mean((t - mean t)^2). Moving the prior 10 m sideways changes nothing,
+    where the dissertation's rule grows."""
+    release = np.array([3.4, 0.2, 1.6, -5.0, 0.0, 2.0])
+    flight, t_first, t = _flight_grid(release)
+    expected = np.sqrt(np.var(flight.position(t), axis=0) / 1e4)
+    noise = SnrNoise(40.0, RATE)
+    assert noise.power == "variation"
+    certain = Gaussian(0.5, release, np.zeros((6, 6)))
+    np.testing.assert_allclose(noise.sigma(certain, t_first), expected)
+    offset = Gaussian(0.5, release, np.diag([0.0, 0.04**2, 0, 0, 0, 0]))
+    np.testing.assert_allclose(noise.sigma(offset, t_first), expected)
+    spread = Gaussian(0.5, release, np.diag([0, 0, 0, 0, 0.3**2, 0]))
+    widened = noise.sigma(spread, t_first)
+    assert widened[1] == pytest.approx(np.sqrt(expected[1] ** 2 + 0.3**2 * np.var(t) / 1e4))
+    np.testing.assert_allclose(widened[[0, 2]], expected[[0, 2]])
+    moved = Gaussian(0.5, release + np.array([10.0, 10.0, 0, 0, 0, 0]), np.zeros((6, 6)))
+    np.testing.assert_allclose(noise.sigma(moved, t_first), expected, rtol=1e-9, atol=1e-12)
+    measured = SnrNoise(40.0, RATE, power="measured")
+    assert np.all(measured.sigma(moved, t_first)[:2] > 2 * measured.sigma(certain, t_first)[:2])
+    with pytest.raises(ValueError, match="variation"):
+        SnrNoise(40.0, RATE, power="rms")  # type: ignore[arg-type]
 
 
 def test_camera_noise_is_axial_along_the_optical_axis() -> None:

@@ -2,38 +2,100 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from catchsim_server.thrower import ThrowDistribution, throw_from_seed, throw_seed
+from catchsim_server.thrower import (
+    ReleaseState,
+    Throw,
+    ThrowDistribution,
+    throw_from_seed,
+    throw_seed,
+)
 from catchsim_server.tracker.ideal import causal_slope, ideal_track
 from catchsim_server.tracker.noise import (
     KINECT_K,
     KINECT_LATERAL_K,
+    RunningSnrSigma,
     awgn,
     camera_rotation,
     depth_noise,
     depth_noise_world,
+    snr_sigma,
 )
 
+ORIGIN_SHIFT = np.array([10.0, 10.0, 10.0])
+"""m: the world origin moved by 10 m along every axis."""
 
-def _measured_snr_db(clean: np.ndarray, noisy: np.ndarray) -> np.ndarray:
-    return 10 * np.log10(np.mean(clean**2, axis=0) / np.mean((noisy - clean) ** 2, axis=0))
+
+def _power(clean: np.ndarray, power: str) -> np.ndarray:
+    """Per-series power by the definition, not by the code under test."""
+    if power == "variation":
+        return np.mean((clean - np.mean(clean, axis=0)) ** 2, axis=0)
+    return np.mean(clean**2, axis=0)
 
 
+def _snr_db(clean: np.ndarray, noisy: np.ndarray, power: str) -> np.ndarray:
+    return 10 * np.log10(_power(clean, power) / np.mean((noisy - clean) ** 2, axis=0))
+
+
+@pytest.mark.parametrize("power", ["variation", "measured"])
 @pytest.mark.parametrize("snr_db", [35.0, 40.0, 45.0])
-def test_awgn_hits_the_asked_snr_per_series(snr_db):
+def test_awgn_hits_the_asked_snr_per_series(snr_db, power):
     t = np.linspace(0, 3, 20000)
     # three series of very different power: each gets its own noise level
     clean = np.stack([3.5 - t, 0.05 * np.sin(7 * t), 1.5 + 2 * t - 4.9 * t**2 / 3], axis=1)
-    noisy = awgn(clean, snr_db, np.random.default_rng(1), axis=0)
-    np.testing.assert_allclose(_measured_snr_db(clean, noisy), snr_db, atol=0.5)
+    noisy = awgn(clean, snr_db, np.random.default_rng(1), axis=0, power=power)
+    np.testing.assert_allclose(_snr_db(clean, noisy, power), snr_db, atol=0.5)
 
 
 def test_awgn_axis_selects_the_time_axis():
     clean = np.stack([np.full(5000, 1.0), np.full(5000, 10.0)])
-    noisy = awgn(clean, 20.0, np.random.default_rng(2), axis=1)
+    noisy = awgn(clean, 20.0, np.random.default_rng(2), axis=1, power="measured")
     np.testing.assert_allclose(np.std(noisy - clean, axis=1), [0.1, 1.0], rtol=0.05)
+    swing = clean * np.where(np.arange(5000) % 2, 1.0, -1.0)  # variance 1 and 100
+    noisy = awgn(swing, 20.0, np.random.default_rng(2), axis=1)
+    np.testing.assert_allclose(np.std(noisy - swing, axis=1), [0.1, 1.0], rtol=0.05)
+
+
+def test_an_unknown_power_rule_is_refused():
+    with pytest.raises(ValueError, match="variation"):
+        snr_sigma(np.ones((4, 3)), 40.0, power="peak")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="variation"):
+        RunningSnrSigma(40.0, "peak")  # type: ignore[arg-type]
+
+
+def test_moving_the_origin_leaves_variation_noise_alone_and_changes_measured():
+    t = np.arange(60) / 100.0
+    clean = np.stack([3.5 - 0.3 * t, 0.02 * t, 1.2 + t**2], axis=1)
+    moved = clean + ORIGIN_SHIFT
+    sigma = snr_sigma(clean, 40.0)
+    np.testing.assert_allclose(snr_sigma(moved, 40.0), sigma, rtol=1e-9)
+    np.testing.assert_allclose(sigma[0] ** 2, _power(clean, "variation") / 1e4, rtol=1e-12)
+    noise = awgn(clean, 40.0, np.random.default_rng(7)) - clean
+    np.testing.assert_allclose(
+        awgn(moved, 40.0, np.random.default_rng(7)) - moved, noise, rtol=1e-6, atol=1e-12
+    )
+    # the dissertation's rule: 10 m out every axis is noisier, y (near zero) over 1000 times
+    measured = snr_sigma(clean, 40.0, power="measured")[0]
+    assert np.all(snr_sigma(moved, 40.0, power="measured")[0] > 2 * measured)
+
+
+def test_running_snr_sigma_is_the_prefix_power_and_ignores_the_origin():
+    t = np.arange(40) / 30.0
+    clean = np.stack([3.5 - 2 * t, 0.1 * np.sin(3 * t), 1.5 + 2 * t - 4.9 * t**2], axis=1)
+    for power in ("variation", "measured"):
+        here, there = RunningSnrSigma(40.0, power), RunningSnrSigma(40.0, power)
+        near = np.array([here.update(x) for x in clean])
+        far = np.array([there.update(x) for x in clean + ORIGIN_SHIFT])
+        prefix = [np.sqrt(_power(clean[: k + 1], power) / 1e4) for k in range(len(clean))]
+        np.testing.assert_allclose(near, prefix, rtol=1e-9, atol=1e-15)
+        if power == "variation":
+            np.testing.assert_allclose(far, near, rtol=1e-7, atol=1e-15)
+        else:
+            assert np.all(far > 2 * near)
 
 
 @pytest.mark.parametrize("depth", [1.0, 2.5, 4.0])
@@ -74,6 +136,48 @@ def test_depth_noise_world_is_largest_along_the_line_of_sight():
 THROW = throw_from_seed(throw_seed(1, 0), ThrowDistribution())
 
 
+def _moved(throw: Throw, offset: np.ndarray) -> Throw:
+    """``throw`` in a world whose origin is ``-offset`` away: every position plus ``offset``."""
+    coefficients = throw.hand_coefficients.copy()
+    coefficients[0] += offset
+    return replace(
+        throw,
+        release=ReleaseState(throw.release.position + offset, throw.release.velocity),
+        wind_up_position=throw.wind_up_position + offset,
+        landing_point=throw.landing_point + offset,
+        aim_point=throw.aim_point + offset,
+        hand_coefficients=coefficients,
+    )
+
+
+@pytest.mark.parametrize("velocity", ["fit", "noisy_truth"])
+def test_moving_the_world_origin_leaves_the_trackers_noise_unchanged(velocity):
+    """Per-axis sigma of the hand and ball series and the noise itself (same seed) do not
+    depend on where the origin is under the default power; under "measured" they do."""
+    moved = _moved(THROW, ORIGIN_SHIFT)
+    rest = 4 if velocity == "fit" else 0
+    kw = {"mode": "snr", "snr_db": 40.0, "velocity": velocity, "rest_samples": rest}
+    near = ideal_track(THROW, np.random.default_rng(3), **kw)
+    far = ideal_track(moved, np.random.default_rng(3), **kw)
+    np.testing.assert_allclose(far.ball_true, near.ball_true + ORIGIN_SHIFT, atol=1e-12)
+    for seen in (near.hand_valid, near.ball_valid):
+        np.testing.assert_allclose(
+            snr_sigma(far.ball_true[seen], 40.0), snr_sigma(near.ball_true[seen], 40.0), rtol=1e-9
+        )
+    noise = near.position - near.ball_true
+    assert 0 < np.std(noise) < 0.01
+    np.testing.assert_allclose(far.position - far.ball_true, noise, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(far.velocity, near.velocity, rtol=1e-6, atol=1e-9)
+    old = {**kw, "power": "measured"}
+    near_m = ideal_track(THROW, np.random.default_rng(3), **old)
+    far_m = ideal_track(moved, np.random.default_rng(3), **old)
+    hand = near.hand_valid
+    ratio = np.std(far_m.hand[hand] - far_m.ball_true[hand], axis=0) / np.std(
+        near_m.hand[hand] - near_m.ball_true[hand], axis=0
+    )
+    assert np.all(ratio > 2)
+
+
 def test_ideal_track_samples_the_whole_throw_and_marks_the_seen_object():
     samples = ideal_track(THROW, np.random.default_rng(0), rate_hz=100.0, mode="none")
     np.testing.assert_allclose(np.diff(samples.t), 0.01)
@@ -98,15 +202,35 @@ def test_ideal_track_is_seeded():
     assert not np.array_equal(a.position, c.position)
 
 
-def test_ideal_track_snr_noise_level_per_object_series():
+@pytest.mark.parametrize("power", ["variation", "measured"])
+def test_ideal_track_snr_noise_level_per_object_series(power):
     rng = np.random.default_rng(11)
-    hand_errors, hand_power = [], []
-    for _ in range(300):
-        s = ideal_track(THROW, rng, mode="snr", snr_db=40.0)
-        hand_errors.append(s.hand[s.hand_valid] - s.ball_true[s.hand_valid])
-        hand_power = np.mean(s.ball_true[s.hand_valid] ** 2, axis=0)
-    measured = 10 * np.log10(hand_power / np.mean(np.concatenate(hand_errors) ** 2, axis=0))
-    np.testing.assert_allclose(measured, 40.0, atol=0.5)
+    for seen in ("hand_valid", "ball_valid"):
+        errors = []
+        for _ in range(300):
+            s = ideal_track(THROW, rng, mode="snr", snr_db=40.0, power=power)
+            mask = getattr(s, seen)
+            errors.append(s.position[mask] - s.ball_true[mask])
+        signal = _power(s.ball_true[mask], power)
+        snr = 10 * np.log10(signal / np.mean(np.concatenate(errors) ** 2, axis=0))
+        np.testing.assert_allclose(snr, 40.0, atol=0.5)
+
+
+def test_rest_samples_give_the_first_phase_a_sample_a_full_fit():
+    window = 5
+    samples = ideal_track(
+        THROW, np.random.default_rng(4), velocity="fit", window=window, rest_samples=window - 1
+    )
+    assert np.isfinite(samples.velocity).all()
+    np.testing.assert_allclose(
+        samples.velocity[window - 1 :],
+        causal_slope(samples.position, 0.01, window)[window - 1 :],
+        atol=1e-9,
+    )
+    # the hand starts from rest, so the first fit, over the rest and one sample, is near zero
+    assert np.linalg.norm(samples.velocity[0]) < 0.2
+    with pytest.raises(ValueError, match="rest_samples"):
+        ideal_track(THROW, np.random.default_rng(0), velocity="noisy_truth", rest_samples=4)
 
 
 def test_depth_mode_fits_velocities_from_noisy_positions():

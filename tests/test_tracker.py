@@ -159,7 +159,8 @@ def test_recall_in_view_and_unoccluded() -> None:
 
 @pytest.mark.parametrize("model", ["depth", "snr"])
 def test_noise_statistics_match_the_model(model: str) -> None:
-    noise = NoiseConfig(model=model, snr_db=40.0)
+    # at rest a series has no variance, so the SNR model is checked by its mean-square rule
+    noise = NoiseConfig(model=model, snr_db=40.0, power="measured")
     service = Service(_scene(mode="ideal", noise=noise), seed=2)
     service.start()
     samples = service.advance(2000).tracker  # 20 s at rest in the hand: 600 frames
@@ -181,6 +182,33 @@ def test_noise_statistics_match_the_model(model: str) -> None:
         expected = np.abs(truth) / 10 ** (noise.snr_db / 20)
         np.testing.assert_allclose(np.std(residual, axis=0), expected, rtol=0.1)
     assert np.all(np.abs(np.mean(residual, axis=0)) < 3 * np.std(residual, axis=0) / np.sqrt(30))
+    service.close()
+
+
+def test_snr_noise_follows_the_running_variance_of_each_track() -> None:
+    """Default SNR rule online: each sample's noise has the sigma of the variance of that
+    object's true positions so far (not of their mean square, which hangs on the origin)."""
+    noise = NoiseConfig(model="snr", snr_db=30.0)
+    assert noise.power == "variation"
+    service = Service(_scene(mode="ideal", noise=noise), seed=4)
+    samples = _throw(service)
+    truth = {entry["frame"]: entry for entry in service.tracker.truth}
+    scaled = []
+    for name in ("hand", "ball"):
+        seen = [s for s in samples if s[f"{name}_valid"]]
+        assert len(seen) > 10
+        true = np.array([truth[s["frame"]][name] for s in seen])
+        measured = np.array([s[name] for s in seen])
+        n = np.arange(1, len(true) + 1)[:, None]
+        mean = np.cumsum(true, axis=0) / n
+        variance = np.cumsum(true**2, axis=0) / n - mean**2
+        sigma = np.sqrt(np.maximum(variance, 0.0) / 10 ** (noise.snr_db / 10))
+        moving = sigma > 1e-4  # from the first movement on (a resting track has no variance)
+        assert moving.sum() > 30
+        scaled.append((measured - true)[moving] / sigma[moving])
+    z = np.concatenate(scaled)
+    assert np.std(z) == pytest.approx(1.0, rel=0.15)
+    assert abs(np.mean(z)) < 4 / np.sqrt(z.size)
     service.close()
 
 

@@ -13,6 +13,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from catchsim_server.constants import Vec3
+from catchsim_server.tracker.noise import NoisePower
 
 
 class NoiseConfig(BaseModel):
@@ -20,13 +21,20 @@ class NoiseConfig(BaseModel):
 
     ``depth``: sigma_z = sigma0 + k z^2 along the optical axis (z in m) and lateral noise
     sigma_xy = lateral_k z (~0.8 px at a 585 px focal length); ``snr``: docs/method.md's white
-    Gaussian noise at ``snr_db`` per coordinate series; ``none``: exact.
+    Gaussian noise at ``snr_db`` per coordinate series against its ``power``: ``variation``
+    (its variance, independent of where the world origin is) or ``measured`` (its mean
+    square, the dissertation's rule); ``none``: exact.
     """
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     model: Literal["depth", "snr", "none"] = "depth"
     snr_db: float = Field(40.0, ge=0, le=120, description="dB, for model 'snr'")
+    power: NoisePower = Field(
+        "variation",
+        description="for model 'snr': the SNR against each series' variance ('variation') or "
+        "its mean square ('measured', the dissertation's)",
+    )
     sigma0: float = Field(0.0, ge=0, le=0.1, description="m, for model 'depth'")
     k: float = Field(1.425e-3, ge=0, le=0.1, description="1/m, sigma_z = sigma0 + k z^2")
     lateral_k: float = Field(

@@ -7,8 +7,10 @@ continuous in position and velocity across the release, which the velocity fit r
 
 Noise (``mode``):
 
-* ``"snr"``: the AWGN of docs/method.md at ``snr_db``, per coordinate series against its measured
-  power; the hand's phase-A samples and the ball's flight samples are separate series.
+* ``"snr"``: the AWGN of docs/method.md at ``snr_db``, per coordinate series against its power
+  (``power``: its variance, the default, or its mean square, the dissertation's; see
+  :mod:`catchsim_server.tracker.noise`); the hand's phase-A samples and the ball's flight
+  samples are separate series.
 * ``"depth"``: Kinect-like depth-dependent noise for a camera at ``camera_position`` looking
   at ``camera_target`` (see :mod:`catchsim_server.tracker.noise`).
 * ``"none"``: truth.
@@ -16,12 +18,15 @@ Noise (``mode``):
 Velocities (``velocity``):
 
 * ``"noisy_truth"`` (default for ``snr`` and ``none``): the true velocity with the same SNR
-  noise applied to the velocity series. This is the method's training data, where the sensor
-  reports the ball state {pos, vel} with AWGN on each.
+  noise applied to the velocity series. This is the dissertation's training data, where the
+  sensor reports the ball state {pos, vel} with AWGN on each; no camera measures it.
 * ``"fit"`` (default for ``depth``): slope of a causal least-squares line through the last
-  ``window`` noisy positions of the seen track (fewer at the start; NaN at the first sample).
-  It is what a real camera-only tracker can do online; its lag is ``(window - 1) / 2``
-  samples.
+  ``window`` noisy positions of the seen track. It is what a real camera-only tracker can do
+  online; its lag is ``(window - 1) / 2`` samples. The track may start with ``rest_samples``
+  samples of the hand at rest at its wind-up pose before the throw (``t < 0``; the idle hand
+  holds that pose, and the server's tracker sees it), which enter the fit only: with
+  ``rest_samples >= window - 1`` the first phase-A sample has a full window. Without them
+  the fit has fewer samples at the start and none (NaN) at the first sample.
 """
 
 from __future__ import annotations
@@ -37,8 +42,11 @@ from catchsim_server.tracker.noise import (
     KINECT_K,
     KINECT_LATERAL_K,
     KINECT_SIGMA0,
+    NoisePower,
     awgn,
+    check_power,
     depth_noise_world,
+    snr_sigma,
 )
 
 FloatArray = NDArray[np.float64]
@@ -150,6 +158,8 @@ def ideal_track(
     lateral_k: float = KINECT_LATERAL_K,
     velocity: VelocityMode | None = None,
     window: int = 5,
+    power: NoisePower = "variation",
+    rest_samples: int = 0,
     t0: float = 0.0,
     start_step: int = 0,
 ) -> TrackerSamples:
@@ -170,6 +180,13 @@ def ideal_track(
         Defaults to ``"fit"`` for ``depth`` and ``"noisy_truth"`` otherwise.
     window : int
         Samples in the causal velocity fit.
+    power : {"variation", "measured"}
+        What ``snr_db`` is taken against, per series (``mode="snr"``).
+    rest_samples : int, >= 0
+        Samples of the hand at rest at its wind-up pose, one sample period apart before
+        ``t = 0``, at the front of the fitted track (``velocity="fit"``); they get the
+        phase-A series' noise (SNR: its sigma; depth: at the wind-up pose) and are not
+        returned.
     t0 : float, s
         Added to the sample times.
     start_step : int
@@ -180,8 +197,11 @@ def ideal_track(
     TrackerSamples
     """
     velocity = velocity or ("fit" if mode == "depth" else "noisy_truth")
+    check_power(power)
     if mode == "depth" and velocity == "noisy_truth":
         raise ValueError("velocity='noisy_truth' needs an SNR noise model; use 'fit'")
+    if rest_samples < 0 or (rest_samples and velocity != "fit"):
+        raise ValueError(f"rest_samples={rest_samples}: a count >= 0, used by velocity='fit' only")
     dt = 1.0 / rate_hz
     n = int(np.floor(throw.duration * rate_hz + 1e-9)) + 1
     k_index = np.arange(n)
@@ -193,15 +213,22 @@ def ideal_track(
         if not seen.any():
             continue
         if mode == "snr":
-            pos[seen] = awgn(true_pos[seen], snr_db, rng, axis=0)
+            pos[seen] = awgn(true_pos[seen], snr_db, rng, axis=0, power=power)
             if velocity == "noisy_truth":
-                vel[seen] = awgn(true_vel[seen], snr_db, rng, axis=0)
+                vel[seen] = awgn(true_vel[seen], snr_db, rng, axis=0, power=power)
         elif mode == "depth":
             pos[seen] = depth_noise_world(
                 true_pos[seen], camera_position, camera_target, rng, sigma0, k, lateral_k
             )
+    rest, _ = throw.ball_state(np.arange(-rest_samples, 0) * dt)
+    if rest_samples and mode == "snr":
+        # the rest is the front of the hand's track, so it gets the hand's noise level
+        sigma = snr_sigma(true_pos[in_hand], snr_db, axis=0, power=power)
+        rest = rest + sigma * rng.standard_normal(rest.shape)
+    elif rest_samples and mode == "depth":
+        rest = depth_noise_world(rest, camera_position, camera_target, rng, sigma0, k, lateral_k)
     if velocity == "fit":
-        vel = causal_slope(pos, dt, window)
+        vel = causal_slope(np.vstack([rest, pos]), dt, window)[rest_samples:]
     hand_mask, ball_mask = in_hand[:, None], ~in_hand[:, None]
     return TrackerSamples(
         t=np.asarray(t + t0, dtype=np.float64),

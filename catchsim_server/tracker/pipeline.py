@@ -27,9 +27,10 @@ Noise (``camera.noise.model``), from :mod:`catchsim_server.tracker.noise`, after
 * ``depth``: Kinect-like, axial ``sigma_z = sigma0 + k z^2`` and lateral
   ``sigma_xy = lateral_k z`` in the camera frame
   (:func:`~catchsim_server.tracker.noise.depth_noise_world`);
-* ``snr``: docs/method.md's AWGN at ``snr_db`` per coordinate series against that series' power;
-  online, the power is the running mean of the squared true coordinates of that object's
-  samples so far (:func:`~catchsim_server.tracker.noise.snr_sigma`);
+* ``snr``: docs/method.md's AWGN at ``snr_db`` per coordinate series against that series' power
+  (``camera.noise.power``: its variance, the default, or its mean square, the dissertation's);
+  online, the power is that of the true coordinates of the object's samples so far
+  (:class:`~catchsim_server.tracker.noise.RunningSnrSigma`);
 * ``none``.
 
 Velocities: the slope of the least-squares line through the object's last
@@ -76,7 +77,7 @@ from numpy.typing import NDArray
 
 from catchsim_server.scene import Scene
 from catchsim_server.tracker.camera import PinholeCamera
-from catchsim_server.tracker.noise import camera_rotation, depth_noise_world, snr_sigma
+from catchsim_server.tracker.noise import RunningSnrSigma, camera_rotation, depth_noise_world
 from catchsim_server.tracker.render import (
     CameraWorld,
     Detection,
@@ -115,13 +116,12 @@ def line_slope(times: FloatArray, values: FloatArray) -> FloatArray:
 
 @dataclass
 class Track:
-    """The recent measurements of one object, for velocities and the SNR noise power."""
+    """The recent measurements of one object, for velocities, and its SNR noise level."""
 
     window: int
+    snr: RunningSnrSigma
     times: deque = field(default_factory=deque)
     points: deque = field(default_factory=deque)
-    power_sum: FloatArray = field(default_factory=lambda: np.zeros(3))
-    power_count: int = 0
 
     def add(self, t: float, point: FloatArray) -> FloatArray | None:
         """Append a measured point; return the fitted velocity (m/s) or None for a first one."""
@@ -171,7 +171,11 @@ class Tracker:
             if self.config.enabled and self.config.mode == "render"
             else None
         )
-        self.tracks = {name: Track(self.config.velocity_window) for name in OBJECTS}
+        noise = self.config.noise
+        self.tracks = {
+            name: Track(self.config.velocity_window, RunningSnrSigma(noise.snr_db, noise.power))
+            for name in OBJECTS
+        }
         self.next_frame = 0
         self.history: deque[dict[str, Any]] = deque(maxlen=HISTORY_SAMPLES)
         self.truth: deque[dict[str, Any]] = deque(maxlen=TRUTH_FRAMES)
@@ -306,10 +310,5 @@ class Tracker:
                 rotation=self._noise_rotation,
             )
         if noise.model == "snr":
-            track.power_sum += true**2
-            track.power_count += 1
-            # the series so far stands for the whole series: its RMS is a one-row series
-            rms = np.sqrt(track.power_sum / track.power_count)
-            sigma = snr_sigma(rms[None, :], noise.snr_db, axis=0)[0]
-            return point + sigma * self.rng.standard_normal(3)
+            return point + track.snr.update(true) * self.rng.standard_normal(3)
         return point

@@ -7,7 +7,17 @@ seed s is ``throw_from_seed(throw_seed(s, i), dist)``; its noise (and SNR draw) 
 
 ``generate`` with the defaults is the method's training data (docs/method.md): ideal
 tracker at 100 Hz, AWGN with a per-throw SNR drawn uniformly from 35 to 45 dB, position and
-velocity of the ball (in the hand) during phase A.
+velocity of the ball (in the hand) during phase A. Its ``noise`` setting
+(:data:`NoiseSetting`) says what the SNR is taken against and where the velocities come
+from:
+
+* ``"sensor"`` (default): each series' variance, so the noise does not depend on where the
+  world origin is; velocities the causal line fit of the last :data:`VELOCITY_WINDOW` noisy
+  positions, over a track that starts with the hand at rest at its wind-up pose, as a
+  camera-based tracker (the server's) measures them;
+* ``"dissertation"``: each series' mean square (MATLAB's ``'measured'``) and the true
+  velocity plus noise, the dissertation's data; the same seed gives the same arrays as
+  before the setting existed.
 """
 
 from __future__ import annotations
@@ -19,13 +29,21 @@ import sys
 import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
 from catchsim_server.thrower import ThrowDistribution, throw_from_seed, throw_seed
-from catchsim_server.tracker.ideal import ideal_track
+from catchsim_server.tracker.ideal import VelocityMode, ideal_track
+from catchsim_server.tracker.noise import NoisePower
+
+NoiseSetting = Literal["sensor", "dissertation"]
+"""The tracker noise of a dataset: what a sensor would give, or what the dissertation used."""
+NOISE_SETTINGS: tuple[NoiseSetting, ...] = get_args(NoiseSetting)
+VELOCITY_WINDOW = 5
+"""Samples of the ``"sensor"`` velocity fit: the server camera's default ``velocity_window``."""
 
 FORMAT_VERSION = 1
 NOISE_STREAM = 1
@@ -147,6 +165,25 @@ def _padded(rows: list[np.ndarray], width: int) -> np.ndarray:
     return out
 
 
+def noise_rules(setting: NoiseSetting) -> tuple[NoisePower, VelocityMode]:
+    """The SNR power rule and the velocity source of a :data:`NoiseSetting`."""
+    if setting == "sensor":
+        return "variation", "fit"
+    if setting == "dissertation":
+        return "measured", "noisy_truth"
+    raise ValueError(f"noise setting must be one of {NOISE_SETTINGS}, got {setting!r}")
+
+
+def describe_noise(setting: NoiseSetting) -> str:
+    """A few words naming the noise of a :data:`NoiseSetting`, for study set-ups."""
+    if noise_rules(setting)[1] == "fit":
+        return (
+            f"{setting} noise (SNR against each series' variance, velocities a causal "
+            f"{VELOCITY_WINDOW}-sample line fit of the noisy positions)"
+        )
+    return f"{setting} noise (SNR against each series' mean square, velocities truth + AWGN)"
+
+
 def _snr_bounds(snr_db: float | tuple[float, float]) -> tuple[float, float]:
     """``(low, high)`` in dB from one SNR or a range."""
     bounds = np.asarray(snr_db, dtype=np.float64)
@@ -166,6 +203,7 @@ def generate(
     snr_db: float | tuple[float, float] = (35.0, 45.0),
     rate_hz: float = 100.0,
     progress: bool = True,
+    noise: NoiseSetting = "sensor",
 ) -> ThrowDataset:
     """Sample ``n_throws`` throws and track them with the ideal tracker (AWGN at an SNR).
 
@@ -181,9 +219,17 @@ def generate(
     rate_hz : float, Hz
     progress : bool
         Show a tqdm bar on stderr.
+    noise : {"sensor", "dissertation"}
+        See the module's docstring; recorded in the dataset's ``noise`` dict.
     """
     dist = dist or ThrowDistribution()
     low, high = _snr_bounds(snr_db)
+    power, velocity = noise_rules(noise)
+    # the rest samples give the first phase-A sample a full window, as the server's fit has
+    rest = VELOCITY_WINDOW - 1 if velocity == "fit" else 0
+    record: dict[str, object] = {"setting": noise, "power": power, "velocity": velocity}
+    if velocity == "fit":
+        record |= {"window": VELOCITY_WINDOW, "rest_samples": rest}
     phase_a, phase_a_truth, phase_a_t, flight, flight_v, flight_truth, flight_t = (
         [] for _ in range(7)
     )
@@ -193,7 +239,17 @@ def generate(
         throw = throw_from_seed(s, dist)
         rng = np.random.default_rng(np.random.SeedSequence((s, NOISE_STREAM)))
         snr = float(rng.uniform(low, high))
-        samples = ideal_track(throw, rng, rate_hz=rate_hz, mode="snr", snr_db=snr)
+        samples = ideal_track(
+            throw,
+            rng,
+            rate_hz=rate_hz,
+            mode="snr",
+            snr_db=snr,
+            power=power,
+            velocity=velocity,
+            window=VELOCITY_WINDOW,
+            rest_samples=rest,
+        )
         hand, ball = samples.hand_valid, samples.ball_valid
         phase_a.append(np.hstack([samples.hand[hand], samples.hand_velocity[hand]]))
         phase_a_truth.append(np.hstack([samples.ball_true[hand], samples.ball_velocity_true[hand]]))
@@ -230,7 +286,7 @@ def generate(
         seed=int(seed),
         rate_hz=float(rate_hz),
         distribution=dist,
-        noise={"mode": "snr", "snr_db": [float(low), float(high)], "velocity": "noisy_truth"},
+        noise={"mode": "snr", "snr_db": [float(low), float(high)], **record},
     )
 
 
@@ -272,6 +328,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--rate-hz", type=float, default=100.0, help="tracker rate, Hz")
     parser.add_argument(
+        "--noise",
+        choices=NOISE_SETTINGS,
+        default="sensor",
+        help="tracker noise: sensor (SNR against each series' variance, line-fit velocities) "
+        "or dissertation (against its mean square, noisy true velocities); default sensor",
+    )
+    parser.add_argument(
         "--plots", action=argparse.BooleanOptionalAction, default=True, help="write figures"
     )
 
@@ -295,7 +358,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     n = min(args.throws, 50) if args.quick else args.throws
     start = time.perf_counter()
-    ds = generate(n, args.seed, dist, tuple(args.snr_db), args.rate_hz, progress=True)
+    ds = generate(n, args.seed, dist, tuple(args.snr_db), args.rate_hz, True, args.noise)
     manifest = ds.save(args.out)
     elapsed = time.perf_counter() - start
     if args.plots:

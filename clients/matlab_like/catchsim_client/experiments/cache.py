@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from catchsim_client.dataset import ThrowDataset, anticipation_arrays, generate
+from catchsim_client.dataset import NoiseSetting, ThrowDataset, anticipation_arrays, generate
 from catchsim_client.predictors.fnn import NumpyFNN
 from catchsim_client.predictors.model_io import load_model, save_model
 from catchsim_server.thrower import ThrowDistribution
@@ -43,6 +43,7 @@ def cached_dataset(
     dist: ThrowDistribution,
     snr_db: float | tuple[float, float],
     rate_hz: float = 100.0,
+    noise: NoiseSetting = "sensor",
 ) -> ThrowDataset:
     """:func:`~catchsim_client.dataset.generate`, stored under ``cache/datasets/<hash>``."""
     params = {
@@ -51,11 +52,12 @@ def cached_dataset(
         "dist": dist.model_dump(mode="json"),
         "snr_db": snr_db,
         "rate_hz": rate_hz,
+        "noise": noise,
     }
     folder = Path(cache) / "datasets" / _key(params)
     if (folder / "manifest.json").is_file():
         return ThrowDataset.load(folder)
-    ds = generate(n, seed, dist, snr_db, rate_hz, progress=True)
+    ds = generate(n, seed, dist, snr_db, rate_hz, progress=True, noise=noise)
     ds.save(folder)
     return ds
 

@@ -37,6 +37,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
+from catchsim_client.dataset import noise_rules
 from catchsim_client.experiments.cache import cached_dataset, cached_training
 from catchsim_client.experiments.catch6_trial import Catch6Log, Catch6Trial, Catch6Worker
 from catchsim_client.experiments.figures import legend_outside, save_figure, trial_counts
@@ -58,6 +59,7 @@ if TYPE_CHECKING:
     from catchsim_client.experiments.shards import Opener
     from catchsim_server.scene import Scene
     from catchsim_server.thrower import ThrowDistribution
+    from catchsim_server.tracker.noise import NoisePower
 
 SCENE = "catch_6dof"
 IDEAL_SCENE_FILE = "catch_6dof_ideal40.yaml"
@@ -129,13 +131,14 @@ def trial_seeds(seed: int, n: int, validation: bool = False) -> list[int]:
     return [base + i for i in range(n)]
 
 
-def write_ideal_scene(out: Path) -> Path:
-    """``catch_6dof`` with the ideal tracker and 40 dB SNR noise, as a file in ``out``."""
+def write_ideal_scene(out: Path, power: NoisePower = "variation") -> Path:
+    """``catch_6dof`` with the ideal tracker and 40 dB SNR noise against each series'
+    ``power``, as a file in ``out``."""
     from catchsim_server.scene import scene_path
 
     data = yaml.safe_load(scene_path(SCENE).read_text())
     data["camera"]["mode"] = "ideal"
-    data["camera"]["noise"] = {"model": "snr", "snr_db": 40.0}
+    data["camera"]["noise"] = {"model": "snr", "snr_db": 40.0, "power": power}
     out.mkdir(parents=True, exist_ok=True)
     path = out / IDEAL_SCENE_FILE
     path.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -154,12 +157,15 @@ def train_model(
 ) -> tuple[Training, ThrowDataset]:
     """The two-network FNN on this thrower at the camera rate, line-fit velocities (cached;
     trained on the Ray cluster at ``ray`` if given), and the cross-validation set it was
-    trained on (the fused prior's held-out residuals come from it)."""
+    trained on (the fused prior's held-out residuals come from it). The ``"sensor"``
+    datasets have these velocities already; the ``"dissertation"`` ones get them from
+    :func:`~catchsim_client.experiments.fit_velocity.with_fit_velocities`."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
-    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
-    test = cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
+    snr, rate, noise = cfg.train_snr_db, cfg.rate_hz, cfg.noise
+    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, snr, rate, noise)
+    test = cached_dataset(cache, cfg.n_test, s["test"], dist, snr, rate, noise)
     print(f"two-network FNN for {SCENE} at {cfg.rate_hz:g} Hz, L = {cfg.L} (cache {cache})")
     cv_fit = with_fit_velocities(cv)
     t = cached_training(
@@ -168,15 +174,15 @@ def train_model(
     return t, cv_fit
 
 
-def fused_noise(scene: Scene, perception: str) -> Any:
+def fused_noise(scene: Scene, perception: str, power: NoisePower = "variation") -> Any:
     """The fused filter's measurement noise for a perception row: the depth camera's model
-    at the scene's camera pose (``camera``, ``connected``), or 40 dB AWGN at the camera's
-    rate (``ideal``)."""
+    at the scene's camera pose (``camera``, ``connected``), or 40 dB AWGN against each
+    series' ``power`` at the camera's rate (``ideal``, :func:`write_ideal_scene`)."""
     from catchsim_client.predictors.fused import CameraNoise, SnrNoise
 
     cam = scene.camera
     if perception == "ideal":
-        return SnrNoise(40.0, float(cam.rate_hz))
+        return SnrNoise(40.0, float(cam.rate_hz), power=power)
     (px, py, pz), (tx, ty, tz), noise = cam.position, cam.target, cam.noise
     return CameraNoise((px, py, pz), (tx, ty, tz), noise.sigma0, noise.k, noise.lateral_k)
 
@@ -488,7 +494,8 @@ def run(args: argparse.Namespace) -> int:
 
     # perception row -> (scene NAME or PATH, extra server flags); one connected row when
     # the servers are the user's
-    ideal_scene = write_ideal_scene(out)
+    power = noise_rules(cfg.noise)[0]
+    ideal_scene = write_ideal_scene(out, power)
     rows_to_run: dict[str, tuple[str, tuple[str, ...]]]
     if args.connect is not None or args.discover is not None:
         rows_to_run = {"connected": (SCENE, ())}
@@ -504,7 +511,7 @@ def run(args: argparse.Namespace) -> int:
         record = args.record
         if record is not None and len(rows_to_run) > 1:
             record = str(Path(record).with_suffix(f".{perception}.rrd"))
-        every = strategies(cfg, training, cv, fused_noise(scene, perception))
+        every = strategies(cfg, training, cv, fused_noise(scene, perception, power))
         methods = {k: v for k, v in every.items() if k in chosen}
         worker = Catch6Worker(methods, scene, (record, bool(args.view)))
         tic = time.perf_counter()

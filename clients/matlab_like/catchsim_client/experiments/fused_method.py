@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from catchsim_client.control.strategies import FusedStrategy
-from catchsim_client.dataset import ThrowDataset, anticipation_arrays
+from catchsim_client.dataset import ThrowDataset, anticipation_arrays, noise_rules
 from catchsim_client.experiments.cache import Training, cached_dataset
 from catchsim_client.experiments.kinematic_trials import FNNRelease
 from catchsim_client.experiments.study import StudyData
@@ -130,7 +130,7 @@ def calibration_covariance(
     """Second moment (6, 6) of the network's release errors on ``cfg.n_cv`` calibration
     throws drawn at ``snr_db`` (cached like the study's data sets)."""
     seed = 1000 * cfg.seed + CALIBRATION_SEED
-    calibration = cached_dataset(cache, cfg.n_cv, seed, dist, snr_db, cfg.rate_hz)
+    calibration = cached_dataset(cache, cfg.n_cv, seed, dist, snr_db, cfg.rate_hz, cfg.noise)
     X, Y = anticipation_arrays(calibration, cfg.L)
     return residual_covariance(training.model.predict(X) - Y)
 
@@ -145,7 +145,8 @@ def fused_strategy(
 ) -> FusedStrategy:
     """The fused method of a study at the trials' SNR ``snr_db`` (``cfg.catch_snr_db`` by
     default): ``training``'s network; its held-out covariance inside the training SNR range,
-    else :func:`calibration_covariance`; the ideal tracker's noise at that SNR.
+    else :func:`calibration_covariance`; the ideal tracker's noise at that SNR, by the
+    power rule of ``cfg.noise``.
     """
     snr = cfg.catch_snr_db if snr_db is None else snr_db
     low, high = cfg.train_snr_db
@@ -156,7 +157,7 @@ def fused_strategy(
     return FusedStrategy(
         FNNRelease(training.model),
         cov,
-        SnrNoise(snr, cfg.rate_hz),
+        SnrNoise(snr, cfg.rate_hz, power=noise_rules(cfg.noise)[0]),
         start_on=cfg.L,
         gate_samples=GATE_SAMPLES if gate else None,
     )

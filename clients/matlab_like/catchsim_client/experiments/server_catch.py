@@ -2,14 +2,17 @@
 
 The counterpart of ``catchsim experiment anticipation`` (kinematic, no server) on the
 served ``catch_3r`` scene (PyBullet, velocity-controlled joint motors, the scene's ideal
-tracker at 100 Hz with the method's 40 dB AWGN). Each throw runs through
+tracker at 100 Hz with the method's 40 dB AWGN, against each series' running variance or,
+with ``--noise dissertation``, its running mean square). Each throw runs through
 :func:`~catchsim_client.experiments.server_trial.run_server_trial` over zenoh in
 synchronous mode; success is the server's ``catch`` event before ``floor``.
 
 Methods: ``classical`` (start sample m), ``anticipation`` (the kinematic study's
-two-network FNN, trained on noisy-truth velocities), ``anticipation_fit`` (the same sweep
-trained on the server tracker's 5-sample line-fit velocities,
-:mod:`~catchsim_client.experiments.fit_velocity`) and ``oracle``
+two-network FNN, trained on the datasets' velocities: the 5-sample line fit under the
+default ``--noise sensor``, noisy truth under ``dissertation``), ``anticipation_fit`` (the
+same sweep trained on the server tracker's 5-sample line-fit velocities,
+:mod:`~catchsim_client.experiments.fit_velocity`; the same network as ``anticipation``
+under ``sensor``) and ``oracle``
 (:class:`~catchsim_client.control.oracle.BoundOracle` on the true flight from
 ``get_ground_truth``). Beside each, the kinematic simulation of the same throws
 (``generate(1, seed)`` is the server's ``throw`` after ``reset {seed}``; its own noise).
@@ -32,6 +35,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
+from catchsim_client.dataset import noise_rules
 from catchsim_client.experiments.cache import cached_dataset, cached_training
 from catchsim_client.experiments.figures import save_figure
 from catchsim_client.experiments.kinematic_trials import FNNRelease, simulate
@@ -54,6 +58,7 @@ if TYPE_CHECKING:
     from catchsim_client.experiments.shards import Opener
     from catchsim_client.predictors.fnn import NumpyFNN
     from catchsim_server.thrower import ThrowDistribution
+    from catchsim_server.tracker.noise import NoisePower
 
 SCENE_FILE = "catch_3r_snr40.yaml"
 CAMERA_POSITION = [2.0, -6.0, 1.5]
@@ -94,13 +99,14 @@ def trial_seeds(seed: int, n: int) -> list[int]:
     return [base + i for i in range(n)]
 
 
-def write_scene(out: Path) -> Path:
-    """``catch_3r`` with SNR noise at 40 dB and the camera moved back, as a file in ``out``."""
+def write_scene(out: Path, power: NoisePower = "variation") -> Path:
+    """``catch_3r`` with SNR noise at 40 dB against each series' ``power`` and the camera
+    moved back, as a file in ``out``."""
     from catchsim_server.scene import scene_path, scenes_dir
 
     data = yaml.safe_load(scene_path(SCENE).read_text())
     data["robot"]["urdf"] = str((scenes_dir() / data["robot"]["urdf"]).resolve())
-    data["camera"]["noise"] = {"model": "snr", "snr_db": 40.0}
+    data["camera"]["noise"] = {"model": "snr", "snr_db": 40.0, "power": power}
     data["camera"]["position"] = CAMERA_POSITION
     out.mkdir(parents=True, exist_ok=True)
     path = out / SCENE_FILE
@@ -111,13 +117,15 @@ def write_scene(out: Path) -> Path:
 def train_models(
     cfg: StudyConfig, cache: Path, dist: ThrowDistribution, ray: str | None = None
 ) -> tuple[dict[str, NumpyFNN], dict[str, Any]]:
-    """The two-network FNNs on noisy-truth and on line-fit velocities (cached; trained on
-    the Ray cluster at ``ray`` if given), and errors."""
+    """The two-network FNNs on the datasets' own velocities (``cfg.noise``) and on line-fit
+    velocities (cached; trained on the Ray cluster at ``ray`` if given), and errors. Under
+    ``"sensor"`` noise the datasets' velocities are that line fit, so both are one network."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
-    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
-    test = cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
+    snr, rate, noise = cfg.train_snr_db, cfg.rate_hz, cfg.noise
+    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, snr, rate, noise)
+    test = cached_dataset(cache, cfg.n_test, s["test"], dist, snr, rate, noise)
     data = {
         "anticipation": (cv, test),
         "anticipation_fit": tuple(map(with_fit_velocities, (cv, test))),
@@ -153,12 +161,15 @@ def kinematic_success(
     cfg: StudyConfig,
     methods: dict[str, Strategy],
 ) -> dict[str, list[bool]]:
-    """The kinematic simulation of the server's throws (dataset noise at 40 dB)."""
+    """The kinematic simulation of the server's throws (dataset noise ``cfg.noise`` at 40 dB)."""
     from catchsim_client.control.trial import trials_from_dataset
     from catchsim_client.dataset import generate
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
-    sets = [generate(1, s, dist, cfg.catch_snr_db, cfg.rate_hz, progress=False) for s in seeds]
+    sets = [
+        generate(1, s, dist, cfg.catch_snr_db, cfg.rate_hz, progress=False, noise=cfg.noise)
+        for s in seeds
+    ]
     trials = [trials_from_dataset(ds)[0] for ds in sets]
     fit_trials = [trials_from_dataset(with_fit_velocities(ds))[0] for ds in sets]
     out = {}
@@ -306,7 +317,7 @@ def run(args: argparse.Namespace) -> int:
     out, cache = Path(args.out), Path(args.cache)
     cfg = config_from_args(args)
     n = args.trials if args.trials is not None else QUICK_TRIALS if args.quick else DEFAULT_TRIALS
-    scene = write_scene(out)
+    scene = write_scene(out, noise_rules(cfg.noise)[0])
     dist = load_scene(scene).throws
     train_dist, source = throw_distribution()
     write_config(cfg, dist, str(scene), out)

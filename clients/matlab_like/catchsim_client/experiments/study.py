@@ -49,16 +49,18 @@ def load_study(
     source: str | None = None,
     catch_snr_db: float | None = None,
 ) -> StudyData:
-    """Datasets (cached) and trials of a study, with the 3R distribution by default."""
+    """Datasets (cached) and trials of a study, with the 3R distribution by default; every
+    dataset has the tracker noise ``cfg.noise``."""
     from catchsim_client.control.trial import trials_from_dataset
 
     if dist is None:
         dist, source = throw_distribution()
     snr = cfg.catch_snr_db if catch_snr_db is None else catch_snr_db
     s = cfg.seeds
-    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, cfg.train_snr_db, cfg.rate_hz)
-    test = cached_dataset(cache, cfg.n_test, s["test"], dist, cfg.train_snr_db, cfg.rate_hz)
-    trials_ds = cached_dataset(cache, cfg.n_trials, s["trials"], dist, snr, cfg.rate_hz)
+    train_snr, rate, noise = cfg.train_snr_db, cfg.rate_hz, cfg.noise
+    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, train_snr, rate, noise)
+    test = cached_dataset(cache, cfg.n_test, s["test"], dist, train_snr, rate, noise)
+    trials_ds = cached_dataset(cache, cfg.n_trials, s["trials"], dist, snr, rate, noise)
     return StudyData(
         cfg, dist, source or "given", cv, test, trials_ds, trials_from_dataset(trials_ds)
     )

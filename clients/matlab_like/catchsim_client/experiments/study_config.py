@@ -10,6 +10,7 @@ from typing import Any
 
 from catchsim_client.control.arm3r import Arm3R
 from catchsim_client.control.sim3r import CATCH_RADIUS
+from catchsim_client.dataset import NOISE_SETTINGS, NoiseSetting, describe_noise, noise_rules
 from catchsim_server.thrower import ThrowDistribution
 
 CATCH_3R_THROWS = ThrowDistribution(
@@ -68,6 +69,10 @@ class StudyConfig:
         SNR of the catching trials.
     rate_hz : float, Hz
         Ideal tracker rate (``mode="snr"``: truth plus AWGN).
+    noise : {"sensor", "dissertation"}
+        The ideal tracker's noise (:data:`~catchsim_client.dataset.NoiseSetting`): SNR against
+        each series' variance and line-fit velocities, or the dissertation's mean-square
+        power and noisy true velocities.
     L : int
         Phase-A samples of the network input.
     qdot_max : float, rad/s
@@ -92,6 +97,7 @@ class StudyConfig:
     train_snr_db: tuple[float, float] = (35.0, 45.0)
     catch_snr_db: float = 40.0
     rate_hz: float = 100.0
+    noise: NoiseSetting = "sensor"
     L: int = 20
     qdot_max: float = 3.0
     catch_radius: float = CATCH_RADIUS
@@ -110,6 +116,9 @@ class StudyConfig:
         """Dataset seeds: cross-validation, test, trials, and the network sweep."""
         base = 1000 * self.seed
         return {"cv": base + 1, "test": base + 2, "trials": base + 3, "mccv": base + 4}
+
+    def __post_init__(self) -> None:
+        noise_rules(self.noise)
 
     @property
     def train_workers(self) -> int:
@@ -147,6 +156,14 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--classical-m", type=int, default=5, help="classical start sample m")
     parser.add_argument("--switch-k", type=int, default=10, help="anticipation switch sample k")
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    parser.add_argument(
+        "--noise",
+        choices=NOISE_SETTINGS,
+        default="sensor",
+        help="ideal tracker noise: sensor (SNR against each series' variance, line-fit "
+        "velocities) or dissertation (against its mean square, noisy true velocities); "
+        "default sensor",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> StudyConfig:
@@ -157,6 +174,7 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
         classical_m=args.classical_m,
         switch_k=args.switch_k,
         workers=args.workers,
+        noise=args.noise,
         quick=args.quick,
     )
     if args.quick:
@@ -174,8 +192,8 @@ def describe(cfg: StudyConfig, dist_source: str) -> str:
         f"{arm.l3} m, joint speed {cfg.qdot_max} rad/s, catch radius {cfg.catch_radius} m; "
         f"throws from {dist_source}; ideal tracker {cfg.rate_hz:g} Hz, AWGN "
         f"{cfg.train_snr_db[0]:g}-{cfg.train_snr_db[1]:g} dB (training), "
-        f"{cfg.catch_snr_db:g} dB (trials); seed {cfg.seed} -> {cfg.seeds}"
-        + (" [quick]" if cfg.quick else "")
+        f"{cfg.catch_snr_db:g} dB (trials), {describe_noise(cfg.noise)}; "
+        f"seed {cfg.seed} -> {cfg.seeds}" + (" [quick]" if cfg.quick else "")
     )
 
 

@@ -39,7 +39,9 @@ from catchsim_server.tracker.noise import (
     KINECT_K,
     KINECT_LATERAL_K,
     KINECT_SIGMA0,
+    NoisePower,
     camera_rotation,
+    check_power,
     depth_sigma,
 )
 
@@ -331,15 +333,20 @@ class FixedNoise:
 
 @dataclass(frozen=True)
 class SnrNoise:
-    """The ideal tracker's AWGN: per axis, ``sigma^2 = mean(x^2) / 10^(snr/10)`` over the flight.
+    """The ideal tracker's AWGN: per axis, ``sigma^2 = P / 10^(snr/10)``, P the flight's power.
 
-    The tracker measures the power ``mean(x^2)`` over the whole flight series, which is
-    not known while the ball flies. Its expectation under the prior stands in for it:
-    ``mean_t (x_hat(t)^2 + var x(t))`` along the prior's flight, sampled on the tracker's
-    grid from the first flight sample to the floor (z = 0). The variance term matters
-    only where the signal is small against the prior's spread (the lateral axis of a
-    throw aimed straight at the robot); without it sigma_y is underestimated there, by
-    half in one throw of twenty, and the filter is over-confident.
+    ``power`` is the tracker's rule (:func:`catchsim_server.tracker.noise.snr_sigma`): the
+    flight series' variance ``mean((x - mean x)^2)`` (``"variation"``) or its mean square
+    ``mean(x^2)`` (``"measured"``, the dissertation's). The tracker takes it over the whole
+    flight, which is not known while the ball flies, so its expectation under the prior
+    stands in for it, along the prior's flight sampled on the tracker's grid from the first
+    flight sample to the floor (z = 0): ``mean_k (x_hat_k^2 + var x_k)`` for the mean
+    square, and ``mean_k ((x_hat_k - mean x_hat)^2 + var(x_k - mean x))`` for the variance.
+    The variance terms matter where the signal is small against the prior's spread (the
+    lateral axis of a throw aimed straight at the robot); without the mean square's, sigma_y
+    is underestimated there, by half in one throw of twenty, and the filter is
+    over-confident. Under ``"variation"`` a position offset moves every sample alike and
+    drops out; the velocity's spread remains.
 
     Parameters
     ----------
@@ -348,11 +355,17 @@ class SnrNoise:
     rate_hz : float, Hz
         The tracker's sample rate.
     g : float, m/s^2
+    power : {"variation", "measured"}
+        The tracker's power rule.
     """
 
     snr_db: float
     rate_hz: float = 100.0
     g: float = G
+    power: NoisePower = "variation"
+
+    def __post_init__(self) -> None:
+        check_power(self.power)
 
     def sigma(self, prior: Gaussian, t_first: float) -> FloatArray:
         """Per-axis sigma (3,) m from the prior's flight, first sample at ``t_first`` s."""
@@ -362,6 +375,8 @@ class SnrNoise:
         n = int(np.floor((t_floor - t_first) * self.rate_hz + 1e-9)) + 1
         t = t_first + np.arange(n) / self.rate_hz
         H, x = _predicted(prior, t, self.g)
+        if self.power == "variation":
+            H, x = H - H.mean(axis=0), x - x.mean(axis=0)
         var = np.einsum("kij,jl,kil->ki", H, prior.cov, H)
         return np.sqrt(np.mean(x**2 + var, axis=0) / 10.0 ** (self.snr_db / 10.0))
 
