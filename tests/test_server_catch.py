@@ -7,6 +7,7 @@ import csv
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from catchsim_client.cli import main
 from catchsim_client.experiments.server_trial import ReleaseDetector
@@ -49,13 +50,17 @@ def _sample(hand: np.ndarray, ball: np.ndarray, velocity: np.ndarray) -> dict:
     }
 
 
-def test_release_detector_finds_the_release_within_a_few_samples() -> None:
+@pytest.mark.parametrize("growing", [False, True])
+def test_release_detector_finds_the_release_within_a_few_samples(growing: bool) -> None:
+    """Against steady noise (the mean-square SNR rule) and against noise that grows from
+    nothing as the hand starts to move (the running variance, the default rule)."""
     rng = np.random.default_rng(4)
-    release, speed, dt, sigma = 0.5, np.array([-5.5, 0.0, 1.0]), 0.01, 0.02
+    release, speed, dt = 0.5, np.array([-5.5, 0.0, 1.0]), 0.01
     detector = ReleaseDetector()
     point = np.array([3.5, 0.0, 1.6])
     for k in range(100):
         t = k * dt
+        sigma = 0.003 * min(t / release, 1.0) ** 2 if growing else 0.02
         ball = point + (max(t - release, 0.0) * speed)
         detector.add(
             t,

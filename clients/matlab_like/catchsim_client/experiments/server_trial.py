@@ -50,7 +50,8 @@ class ReleaseDetector:
     separation is noise only; after the release the hand stays at the release point and the
     ball flies on, so the separation grows at the ball's speed (5 to 7 cm per 10 ms). The
     detector fires once ``confirm`` consecutive samples have a separation above ``factor``
-    times the median separation of the phase-A samples before them, and puts the release
+    times the median separation of the phase-A samples before them and above
+    ``min_separation``, and puts the release
     at ``t - d / |v|`` for the last of them (d the separation, v the ball's fitted
     velocity): the separation extrapolated back to zero.
 
@@ -63,11 +64,17 @@ class ReleaseDetector:
         Consecutive samples above the threshold.
     min_samples : int
         Phase-A samples needed before the detector may fire (for the median).
+    min_separation : float, m
+        Floor of the threshold. The SNR noise against each track's running variance
+        (docs/tracker.md) is near zero while the hand rests and grows as it moves, so the
+        median of the early samples understates the later ones; a ball flies 4 to 7 cm
+        from the hand in the first 10 ms, and 40 dB of that noise is a few mm.
     """
 
     factor: float = 3.5
     confirm: int = 2
     min_samples: int = 10
+    min_separation: float = 0.02
     separations: list[float] = field(default_factory=list)
     pending: list[float] = field(default_factory=list)
     release_time: float | None = None
@@ -79,6 +86,10 @@ class ReleaseDetector:
             return None
         return self.release_time, self.detected_at
 
+    def _threshold(self) -> float:
+        """Separation (m) a sample needs to count towards the release."""
+        return max(self.factor * float(np.median(self.separations)), self.min_separation)
+
     def add(self, t: float, sample: dict[str, Any]) -> None:
         """Feed one sample at throw-clock time ``t`` (s); a no-op once the release is found."""
         if self.release_time is not None or t < -_EPS:
@@ -87,7 +98,7 @@ class ReleaseDetector:
             return
         d = float(np.linalg.norm(np.subtract(sample["ball"], sample["hand"])))
         enough = len(self.separations) >= self.min_samples
-        if enough and d > self.factor * float(np.median(self.separations)):
+        if enough and d > self._threshold():
             self.pending.append(d)
             velocity = sample["ball_velocity"]
             if len(self.pending) >= self.confirm and velocity is not None:
