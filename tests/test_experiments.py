@@ -1,7 +1,9 @@
-"""The 3R studies: fixed-seed reproducibility, the dataset cache and the oracle's near-miss rule."""
+"""The 3R studies: fixed-seed reproducibility, the studies' throws, the dataset cache and
+the oracle's near-miss rule."""
 
 from __future__ import annotations
 
+import argparse
 import csv
 from pathlib import Path
 
@@ -13,10 +15,17 @@ from catchsim_client.control.oracle import BoundOracle
 from catchsim_client.control.sim3r import simulate_trial
 from catchsim_client.control.strategies import OraclePredictor
 from catchsim_client.control.trial import Trial
+from catchsim_client.dataset import generate
 from catchsim_client.experiments import results_page
 from catchsim_client.experiments.cache import cached_dataset
 from catchsim_client.experiments.stats import mcnemar, paired_difference, wilson_interval
-from catchsim_client.experiments.study_config import throw_distribution
+from catchsim_client.experiments.study_config import (
+    TRIAL_STREAMS,
+    StudyConfig,
+    add_common_arguments,
+    config_from_args,
+    throw_distribution,
+)
 from catchsim_client.predictors.parabola import Parabola
 
 
@@ -44,14 +53,42 @@ def test_quick_anticipation_is_reproducible(tmp_path: Path) -> None:
         assert (float(r["ci_low"]), float(r["ci_high"])) == wilson_interval(caught, n)
     with (a / "trials.csv").open() as fh:
         log = list(csv.DictReader(fh))
-    assert list(log[0]) == ["qdot_max", "method", "trial", "caught"]
+    assert list(log[0]) == ["qdot_max", "method", "trial", "seed", "caught"]
     for r in table:
         mine = [t for t in log if t["method"] == r["method"]]
         assert len(mine) == 12 and sum(t["caught"] == "1" for t in mine) == int(r["caught"])
+    # The throw seeds are the dataset's, in trial order.
+    dist, _ = throw_distribution()
+    seeds = generate(12, StudyConfig(seed=7).seeds["trials"], dist, 40.0).seeds
+    assert [int(t["seed"]) for t in log[:12]] == [int(x) for x in seeds]
     # The page computes the paired test and the archetype comparison from these files.
     claims = results_page.claims(a)
     assert "exact McNemar p" in claims[1] and "n = 12" in claims[1]
     assert "paired t-test over the 100 test throws" in claims[0]
+
+
+def test_chapter4_studies_catch_on_throws_of_their_own() -> None:
+    parser = argparse.ArgumentParser()
+    add_common_arguments(parser)
+    args = parser.parse_args([])
+    args.seed, args.quick = 2, False
+    seeds = {name: config_from_args(args, name).seeds for name in TRIAL_STREAMS}
+    head = seeds["anticipation"]
+    assert head == {"cv": 2001, "test": 2002, "trials": 2003, "mccv": 2004}
+    chapter4 = ("snr", "switching", "joint_speed", "window", "clusters", "static_thrower")
+    trials = [seeds[n]["trials"] for n in chapter4]
+    # Apart from each other, from the headline's, from the fused method's calibration
+    # throws (+ 5) and from the next base seed's data.
+    assert len(set(trials)) == len(trials)
+    assert set(trials).isdisjoint({2001, 2002, 2003, 2004, 2005})
+    assert all(2000 < t < 3000 for t in trials)
+    # The networks' data are shared.
+    for name in chapter4:
+        assert {k: v for k, v in seeds[name].items() if k != "trials"} == {
+            k: v for k, v in head.items() if k != "trials"
+        }
+    with pytest.raises(ValueError, match="no catching-throw stream"):
+        config_from_args(args, "no_such_study")
 
 
 def test_wilson_interval_matches_textbook_values() -> None:

@@ -37,6 +37,9 @@ class Trial:
     flight : ndarray, shape (F, 3), m
         Observed (noisy) ball positions during the flight.
     flight_t : ndarray, shape (F,), s
+    seed : int, optional
+        Seed of the throw (``throw_from_seed(seed, distribution)``), when it came from a
+        dataset; it names the throw in the studies' per-trial records.
     """
 
     truth: Parabola
@@ -45,6 +48,7 @@ class Trial:
     phase_a_t: NDArray[np.float64]
     flight: NDArray[np.float64]
     flight_t: NDArray[np.float64]
+    seed: int | None = None
 
     @property
     def floor_time(self) -> float:
@@ -104,7 +108,7 @@ def trials_from_dataset(ds: ThrowDataset) -> list[Trial]:
     """One trial per throw of a :class:`~catchsim_client.dataset.ThrowDataset`.
 
     The dataset's measured phase-A hand states and flight positions are the observations;
-    its true release state and time give the true flight.
+    its true release state and time give the true flight, its ``seeds`` the trial's seed.
 
     Parameters
     ----------
@@ -127,6 +131,7 @@ def trials_from_dataset(ds: ThrowDataset) -> list[Trial]:
                 phase_a_t=ds.phase_a_t[i, :n_a],
                 flight=ds.flight[i, :n_f],
                 flight_t=ds.flight_t[i, :n_f],
+                seed=int(ds.seeds[i]),
             )
         )
     return trials

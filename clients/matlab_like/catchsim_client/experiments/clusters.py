@@ -87,7 +87,7 @@ def plot_clusters(rows: list[dict[str, Any]], path: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Cluster, train per cluster, and compare success per cluster."""
-    study = begin(args)
+    study = begin(args, "clusters")
     out, cache, cfg, data = study.out, study.cache, study.cfg, study.data
     full = study.training()
     # The full-data layouts: a whole sweep per cluster would cost six full sweeps.

@@ -301,7 +301,7 @@ def comparison_rows(source: Path) -> list[dict[str, Any]]:
 
 def run(args: argparse.Namespace) -> int:
     """``catchsim experiment fused``."""
-    study = begin(args)
+    study = begin(args, "fused")
     out, cfg, data = study.out, study.cfg, study.data
     training = study.training()
     cov, counts = prior_covariance(training, data.cv, cfg)

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Success of the three methods at each joint speed limit."""
-    study = begin(args)
+    study = begin(args, "joint_speed")
     out, cfg, data = study.out, study.cfg, study.data
     training = study.training()
     fused = fused_strategy(training, data, cfg, study.cache) if args.fused else None

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Errors against L, table and figure."""
-    study = begin(args)
+    study = begin(args, "lcurve")
     out, cache, cfg, data = study.out, study.cache, study.cfg, study.data
     order = np.random.default_rng(cfg.seeds["mccv"]).permutation(len(data.cv))
     n_test = int(round(SPLIT[2] * len(order)))

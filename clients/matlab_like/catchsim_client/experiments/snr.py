@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Success of classical and anticipation at each SNR, the oracle once."""
-    study = begin(args)
+    study = begin(args, "snr")
     out, cache, cfg, base = study.out, study.cache, study.cfg, study.data
     training = study.training()
     strategies = standard_strategies(cfg, training.model)

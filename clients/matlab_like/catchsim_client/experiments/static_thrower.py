@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Train on each thrower, test on both, catch on both."""
-    study = begin(args)
+    study = begin(args, "static_thrower")
     out, cache, cfg, varied = study.out, study.cache, study.cfg, study.data
     static_cfg = replace(cfg, seed=cfg.seed + SEED_OFFSET)
     static_dist = varied.dist.model_copy(update=STATIC)

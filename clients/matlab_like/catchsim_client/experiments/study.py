@@ -90,11 +90,15 @@ class StudyRun:
         )
 
 
-def begin(args: argparse.Namespace) -> StudyRun:
-    """Configuration, data and output folder of a study; prints and writes its set-up."""
+def begin(args: argparse.Namespace, study: str) -> StudyRun:
+    """Configuration, data and output folder of a study; prints and writes its set-up.
+
+    ``study`` (a key of :data:`~catchsim_client.experiments.study_config.TRIAL_STREAMS`)
+    picks the study's catching throws.
+    """
     start = time.perf_counter()
     out, cache = Path(args.out), Path(args.cache)
-    cfg = config_from_args(args)
+    cfg = config_from_args(args, study)
     data = load_study(cfg, cache)
     print(describe(cfg, data.source))
     write_config(cfg, data.dist, data.source, out)
@@ -120,14 +124,19 @@ def run_methods(
     cfg: StudyConfig,
     strategies: dict[str, Strategy],
     log: list[dict[str, Any]] | None = None,
+    ids: Sequence[int] | None = None,
     **columns: Any,
 ) -> list[dict[str, Any]]:
     """Success rows of several strategies on the same trials, tagged with ``columns``.
 
     ``log``, if given, gets one record per trial and method (``columns``, ``method``,
-    ``trial`` = index into ``trials``, ``caught`` 0/1): the paired outcomes the results
-    page tests methods on.
+    ``trial``, ``seed`` = the throw's seed, ``caught`` 0/1): the paired outcomes the
+    results page tests methods on. ``trial`` is ``ids[i]`` for ``trials[i]`` (default
+    ``i``), so a study that runs subsets of its trials can number them as in the whole.
     """
+    if ids is not None and len(ids) != len(trials):
+        raise ValueError(f"ids: {len(ids)} numbers for {len(trials)} trials")
+    numbers = range(len(trials)) if ids is None else [int(i) for i in ids]
     label = " ".join(f"{k}={v}" for k, v in columns.items())
     rows = []
     for name, s in strategies.items():
@@ -135,8 +144,8 @@ def run_methods(
         rows.append(success_summary(name, results, **columns))
         if log is not None:
             log += [
-                {**columns, "method": name, "trial": i, "caught": int(r.success)}
-                for i, r in enumerate(results)
+                {**columns, "method": name, "trial": i, "seed": t.seed, "caught": int(r.success)}
+                for i, t, r in zip(numbers, trials, results, strict=True)
             ]
     return rows
 

@@ -30,6 +30,25 @@ the shell outside it, so some balls stay uncatchable.
 
 SCENE = "catch_3r"
 
+TRIAL_STREAMS: dict[str, int] = {
+    "anticipation": 0,
+    "lcurve": 0,
+    "fused": 0,
+    "snr": 1,
+    "switching": 2,
+    "joint_speed": 3,
+    "window": 4,
+    "clusters": 5,
+    "static_thrower": 6,
+}
+"""Catching-throw stream of each 3R study (:attr:`StudyConfig.trials_stream`).
+
+The headline study (``anticipation``) and the studies compared with it throw for throw
+(``fused``) use stream 0; ``lcurve`` catches nothing. Each chapter-4 study catches on a
+stream of its own, so its throws are disjoint from the headline's and from each other's,
+while all share the cross-validation and test throws and so the networks.
+"""
+
 
 def throw_distribution() -> tuple[ThrowDistribution, str]:
     """The 3R study's throws and where they came from.
@@ -83,6 +102,9 @@ class StudyConfig:
         Monte Carlo folds, SCG iteration cap, early-stopping patience.
     workers : int
         Processes for training and trials (results do not depend on it).
+    trials_stream : int
+        Which catching throws: stream 0 is the headline study's, stream ``j >= 1`` a
+        chapter-4 study's own (:data:`TRIAL_STREAMS`, :attr:`seeds`).
     """
 
     seed: int = 0
@@ -104,12 +126,20 @@ class StudyConfig:
     workers: int = 2
     quick: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
+    trials_stream: int = 0
 
     @property
     def seeds(self) -> dict[str, int]:
-        """Dataset seeds: cross-validation, test, trials, and the network sweep."""
+        """Dataset seeds: cross-validation, test, trials, and the network sweep.
+
+        The catching throws of stream ``j`` have seed ``1000 seed + 10 j + 3``: stream 0
+        is the headline's ``+ 3``; the others stay clear of the ``+ 1`` to ``+ 5`` of the
+        other data sets (``+ 5``: the fused method's calibration throws) and below the
+        next base seed's.
+        """
         base = 1000 * self.seed
-        return {"cv": base + 1, "test": base + 2, "trials": base + 3, "mccv": base + 4}
+        trials = base + 10 * self.trials_stream + 3
+        return {"cv": base + 1, "test": base + 2, "trials": trials, "mccv": base + 4}
 
     @property
     def train_workers(self) -> int:
@@ -149,8 +179,18 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
 
 
-def config_from_args(args: argparse.Namespace) -> StudyConfig:
-    """The :class:`StudyConfig` of a parsed command line."""
+def config_from_args(args: argparse.Namespace, study: str = "anticipation") -> StudyConfig:
+    """The :class:`StudyConfig` of a parsed command line for ``study``.
+
+    Raises
+    ------
+    ValueError
+        If ``study`` has no entry in :data:`TRIAL_STREAMS`.
+    """
+    if study not in TRIAL_STREAMS:
+        raise ValueError(
+            f"study: {study!r} has no catching-throw stream; one of {list(TRIAL_STREAMS)}"
+        )
     cfg = StudyConfig(
         seed=args.seed,
         qdot_max=args.qdot_max,
@@ -158,6 +198,7 @@ def config_from_args(args: argparse.Namespace) -> StudyConfig:
         switch_k=args.switch_k,
         workers=args.workers,
         quick=args.quick,
+        trials_stream=TRIAL_STREAMS[study],
     )
     if args.quick:
         cfg = replace(cfg, **QUICK)
@@ -174,17 +215,25 @@ def describe(cfg: StudyConfig, dist_source: str) -> str:
         f"{arm.l3} m, joint speed {cfg.qdot_max} rad/s, catch radius {cfg.catch_radius} m; "
         f"throws from {dist_source}; ideal tracker {cfg.rate_hz:g} Hz, AWGN "
         f"{cfg.train_snr_db[0]:g}-{cfg.train_snr_db[1]:g} dB (training), "
-        f"{cfg.catch_snr_db:g} dB (trials); seed {cfg.seed} -> {cfg.seeds}"
+        f"{cfg.catch_snr_db:g} dB (trials); seed {cfg.seed} -> {cfg.seeds}; "
+        + (
+            "the headline's catching throws"
+            if cfg.trials_stream == 0
+            else f"catching throws of stream {cfg.trials_stream}, disjoint from the headline's"
+        )
         + (" [quick]" if cfg.quick else "")
     )
 
 
 def write_config(cfg: StudyConfig, dist: ThrowDistribution, source: str, out: Path) -> Path:
-    """``config.json``: the study parameters, the throw distribution and its source."""
+    """``config.json``: the study parameters, their data seeds beside the headline study's
+    (the same but for the catching throws of a chapter-4 study), the throw distribution
+    and its source."""
     out.mkdir(parents=True, exist_ok=True)
     data = {
         "config": asdict(cfg),
         "seeds": cfg.seeds,
+        "headline_seeds": replace(cfg, trials_stream=0).seeds,
         "throws_source": source,
         "throws": dist.model_dump(mode="json"),
         "arm": asdict(Arm3R()),

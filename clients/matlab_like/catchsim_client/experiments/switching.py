@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Success of classical against m and of anticipation against k."""
-    study = begin(args)
+    study = begin(args, "switching")
     out, cfg, data = study.out, study.cfg, study.data
     training = study.training()
     model = training.model

@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Release errors and anticipation success for each L."""
-    study = begin(args)
+    study = begin(args, "window")
     out, cfg, data = study.out, study.cfg, study.data
     rows = []
     log: list[dict[str, Any]] = []
