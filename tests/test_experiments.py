@@ -1,5 +1,5 @@
-"""The 3R studies: fixed-seed reproducibility, the studies' throws, the dataset cache and
-the oracle's near-miss rule."""
+"""The 3R studies: fixed-seed reproducibility, the studies' throws, observable clusters, the
+dataset cache and the oracle's near-miss rule."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from catchsim_client.control.trial import Trial
 from catchsim_client.dataset import generate
 from catchsim_client.experiments import results_page
 from catchsim_client.experiments.cache import cached_dataset
+from catchsim_client.experiments.clusters import landing_points
 from catchsim_client.experiments.stats import mcnemar, paired_difference, wilson_interval
 from catchsim_client.experiments.study_config import (
     TRIAL_STREAMS,
@@ -89,6 +90,49 @@ def test_chapter4_studies_catch_on_throws_of_their_own() -> None:
         }
     with pytest.raises(ValueError, match="no catching-throw stream"):
         config_from_args(args, "no_such_study")
+
+
+def test_clusters_landing_point_of_a_release_is_the_throwers() -> None:
+    dist, _ = throw_distribution()
+    ds = generate(25, 11, dist, 40.0)
+    np.testing.assert_allclose(landing_points(ds.release), ds.landing[:, :2], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_quick_clusters_assigns_by_truth_and_by_prediction(tmp_path: Path) -> None:
+    out = tmp_path / "clusters"
+    argv = ["experiment", "clusters", "--quick", "--out", str(out), "--cache"]
+    assert main([*argv, str(tmp_path / "cache"), "--trials", "12", "--workers", "1"]) == 0
+    with (out / "clusters.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    with (out / "trials.csv").open() as fh:
+        log = list(csv.DictReader(fh))
+    assert (
+        {r["assignment"] for r in table} == {r["assignment"] for r in log} == {"true", "observed"}
+    )
+    true_cluster = {
+        (r["feature"], r["trial"]): r["cluster"]
+        for r in log
+        if r["assignment"] == "true" and r["method"] == "classical"
+    }
+    for feature in ("release_velocity", "landing_point"):
+        for assignment in ("true", "observed"):
+            mine = [
+                r
+                for r in log
+                if (r["feature"], r["assignment"], r["method"])
+                == (feature, assignment, "classical")
+            ]
+            # Every throw once, under its study-wide number, in one cluster.
+            assert sorted(int(r["trial"]) for r in mine) == list(range(12))
+            for row in (
+                r for r in table if (r["feature"], r["assignment"]) == (feature, assignment)
+            ):
+                here = [r for r in mine if r["cluster"] == row["cluster"]]
+                moved = sum(true_cluster[feature, r["trial"]] != row["cluster"] for r in here)
+                assert int(row["n"]) == len(here)
+                assert int(row["other_true_cluster"]) == moved
+    assert (out / "clusters.png").is_file()
 
 
 def test_wilson_interval_matches_textbook_values() -> None:
