@@ -1,13 +1,30 @@
-"""An oracle that bounds every method's success, not only its prediction.
+"""An oracle meant to bound every method's success: an empirical bound, not one by construction.
 
 :class:`~catchsim_client.control.strategies.OraclePredictor` hands the true flight to the
 dissertation's catch-point rule (reachable points of the trajectory only). When no point
 of the true flight is reachable it never moves, yet a noisy fit of the same flight can
 land inside the reachable space and the arm can pass within the catch radius of the true
-ball. So that the oracle bounds all methods, :class:`BoundOracle` adds one rule for that
-case: it goes to the reachable point nearest the true flight, if that point is within the
-catch radius (less the IK stop tolerance) of it. When the true flight does meet the
-reachable space, it is exactly the dissertation's rule on the true flight.
+ball. :class:`BoundOracle` adds one rule for that case: it goes to the reachable point
+nearest the true flight, if that point is within the catch radius (less the IK stop
+tolerance) of it. When the true flight does meet the reachable space, it is exactly the
+dissertation's rule on the true flight.
+
+Nothing guarantees that no method catches a throw this oracle misses:
+
+* the nearest reachable point is found by a local search (an 8-degree joint grid,
+  :data:`GRID_DEG`, against the :data:`NEAR_SAMPLES` flight samples nearest the shoulder,
+  then L-BFGS-B from the :data:`STARTS` = 4 best grid points), which can miss the global
+  nearest point;
+* flights whose nearest reachable point lies between ``catch_radius - tol`` (4.8 cm by
+  default) and ``catch_radius`` (5 cm) are never targeted, though the arm may still
+  brush them within the radius;
+* neither rule checks timing: the catch point is the reachable flight point nearest the
+  hand, or the near-miss point, whether or not the arm can get there before the ball,
+  while a method with another target may get to its own in time.
+
+So it is an empirical bound: the studies count, throw by throw, the trials a method
+caught and the oracle missed (``docs/results.md``, each study's "Oracle (empirical
+bound)").
 
 The extra target is handed to the simulation as a ball at rest at that point (a
 :class:`Parabola` with zero velocity and acceleration), which the catch-point rule then
@@ -90,6 +107,9 @@ def nearest_reachable(
 
 class BoundOracle:
     """The true flight, plus a near-miss target when none of it is reachable.
+
+    An empirical upper bound on the methods' success (see the module docstring for why
+    it is not one by construction): the studies count the trials that break it.
 
     Parameters
     ----------

@@ -70,7 +70,13 @@ class Strategy(Protocol):
 
 
 class OraclePredictor:
-    """The true trajectory from the first tick on: the upper bound of catching success."""
+    """The true trajectory from the first tick on: the upper bound of prediction.
+
+    Not of catching success: when no point of the true flight is reachable it never
+    moves, while a noisy fit may still bring the arm within the catch radius
+    (:class:`~catchsim_client.control.oracle.BoundOracle`, the studies' oracle, adds a
+    near-miss rule and is an empirical bound).
+    """
 
     def __call__(self, k: int, obs: Observations) -> Parabola | None:
         return obs.truth
