@@ -16,7 +16,7 @@ from catchsim_client.control.sim3r import simulate_trial
 from catchsim_client.control.strategies import OraclePredictor
 from catchsim_client.control.trial import Trial
 from catchsim_client.dataset import generate
-from catchsim_client.experiments import results_page
+from catchsim_client.experiments import claims
 from catchsim_client.experiments.cache import cached_dataset
 from catchsim_client.experiments.clusters import landing_points
 from catchsim_client.experiments.stats import mcnemar, paired_difference, wilson_interval
@@ -27,6 +27,7 @@ from catchsim_client.experiments.study_config import (
     config_from_args,
     throw_distribution,
 )
+from catchsim_client.experiments.trial_data import compact
 from catchsim_client.predictors.parabola import Parabola
 
 
@@ -63,9 +64,9 @@ def test_quick_anticipation_is_reproducible(tmp_path: Path) -> None:
     seeds = generate(12, StudyConfig(seed=7).seeds["trials"], dist, 40.0).seeds
     assert [int(t["seed"]) for t in log[:12]] == [int(x) for x in seeds]
     # The page computes the paired test and the archetype comparison from these files.
-    claims = results_page.claims(a)
-    assert "exact McNemar p" in claims[1] and "n = 12" in claims[1]
-    assert "paired t-test over the 100 test throws" in claims[0]
+    lines = claims.claims(a, compact("anticipation", a))
+    assert "exact McNemar p" in lines[1] and "n = 12" in lines[1]
+    assert "paired t-test over the 100 test throws" in lines[0]
 
 
 def test_chapter4_studies_catch_on_throws_of_their_own() -> None:
@@ -177,6 +178,12 @@ def test_paired_difference_sees_a_shift_the_scatter_hides() -> None:
     assert not noise.significant and noise.low < noise.mean < noise.high
     with pytest.raises(ValueError, match="second"):
         paired_difference([0.1, 0.2], [0.1])
+    # Identical predictors: no scatter, no t-test; the interval is the difference itself.
+    same = paired_difference(base, base)
+    assert (same.mean, same.low, same.high, same.p) == (0.0, 0.0, 0.0, 1.0)
+    assert not same.significant
+    offset = paired_difference([2.0, 3.0, 5.0], [1.0, 2.0, 4.0])
+    assert (offset.low, offset.high, offset.p) == (1.0, 1.0, 0.0) and offset.significant
 
 
 def test_dataset_cache_keys_on_parameters(tmp_path: Path) -> None:

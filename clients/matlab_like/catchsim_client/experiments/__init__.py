@@ -66,7 +66,8 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     ),
     "results": (
         "catchsim_client.experiments.results_page",
-        "Measures nothing new: rebuilds docs/results.md from the studies' output folders.",
+        "Measures nothing new: rebuilds docs/results.md from the studies' output folders "
+        "and publishes their per-trial outcomes in docs/data/.",
     ),
     "dmp": (
         "catchsim_client.experiments.dmp_figures",

@@ -2,21 +2,30 @@
 
 ``catchsim experiment results --from results --out docs`` reads the folders the 3R studies
 wrote (``results/anticipation``, ``results/snr``, ...), copies their figures to
-``docs/figures/`` and writes ``docs/results.md``: every table beside the dissertation's
-numbers, the checks of the qualitative claims computed from the tables, and the
-parameters each result depends on. A study whose folder is missing is listed as not run.
+``docs/figures/``, publishes each study's per-trial outcomes to ``docs/data/``
+(:mod:`~catchsim_client.experiments.trial_data`) and writes ``docs/results.md``: every
+table beside the dissertation's numbers, the claims computed with their tests from the
+published records (:mod:`~catchsim_client.experiments.claims`), and the parameters each
+result depends on. A study whose folder is missing is listed as not run.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import shutil
 from pathlib import Path
 
-from catchsim_client.experiments import stats
+from catchsim_client.experiments import claims
 from catchsim_client.experiments.tables import markdown_table
+from catchsim_client.experiments.trial_data import (
+    Example,
+    Records,
+    compact,
+    read_csv,
+    readme,
+    write_records,
+)
 
 STUDIES = (
     ("anticipation", "Chapter 3: networks and catching success"),
@@ -40,7 +49,10 @@ COMMANDS = (
     "  --no-ideal --methods oracle_from_L,oracle_from_m\n"
     "catchsim experiment results --from results --out docs"
 )
-"""The commands of the run the page shows (chapter 4 on 300 catching throws per point)."""
+"""The commands of the run the page shows (chapter 4 on 300 catching throws per point, each
+study on throws of its own: ``study_config.TRIAL_STREAMS``)."""
+CHAPTER_4 = ("snr", "switching", "joint_speed", "window", "clusters", "static_thrower")
+"""The studies that catch on throws of their own, disjoint from the headline's."""
 
 NOTES = Path(__file__).with_name("results_notes.md")
 """Hand-written discussion, inserted as is (the numbers it cites come from a full run)."""
@@ -49,182 +61,6 @@ NOTES = Path(__file__).with_name("results_notes.md")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``catchsim experiment results``."""
     parser.add_argument("--from", dest="source", default="results", help="study folders")
-
-
-def read_csv(path: Path) -> list[dict[str, str]]:
-    """Rows of a CSV file as dicts of strings."""
-    with path.open() as fh:
-        return list(csv.DictReader(fh))
-
-
-def _rate(row: dict[str, str]) -> str:
-    """``0.928 [0.903, 0.947], n = 500`` from a success-table row."""
-    return (
-        f"{float(row['success']):.3f} [{float(row['ci_low']):.3f}, {float(row['ci_high']):.3f}], "
-        f"n = {row['n']}"
-    )
-
-
-def _overlap(first: dict[str, str], second: dict[str, str]) -> bool:
-    """Whether two rows' 95 % Wilson intervals overlap."""
-    return float(first["ci_low"]) <= float(second["ci_high"]) and float(second["ci_low"]) <= float(
-        first["ci_high"]
-    )
-
-
-def outcomes(log: list[dict[str, str]], match: dict[str, str]) -> list[bool]:
-    """Caught or not, in trial order, of the ``trials.csv`` records matching ``match``."""
-    sub = [r for r in log if all(r[k] == v for k, v in match.items())]
-    return [r["caught"] == "1" for r in sorted(sub, key=lambda r: int(r["trial"]))]
-
-
-def archetype_claim(folder: Path) -> str:
-    """Two against one network on position error, paired over the test throws."""
-    summary = {r["archetype"]: r for r in read_csv(folder / "mccv_summary.csv")}
-    one, two = (float(summary[a]["position_error_m"]) for a in ("one", "two"))
-    head = (
-        f"- Two networks against one on position error: {two:.4f} m against {one:.4f} m "
-        "(dissertation 2.44e-2 against 3.55e-2)"
-    )
-    if not (folder / "test_errors.csv").is_file():
-        return head + "; no per-throw errors (`test_errors.csv`), so no test of the difference."
-    errors = read_csv(folder / "test_errors.csv")
-    per = {
-        a: [float(r["position_error_m"]) for r in errors if r["archetype"] == a]
-        for a in ("one", "two")
-    }
-    d = stats.paired_difference(per["two"], per["one"])
-    if not d.significant:
-        verdict = "**level within noise**"
-    else:
-        verdict = f"**{'two' if d.mean < 0 else 'one'} better**"
-    return (
-        f"{head}: {verdict} (two - one = {1e3 * d.mean:+.2f} mm, 95 % CI "
-        f"[{1e3 * d.low:+.2f}, {1e3 * d.high:+.2f}] mm, paired t-test over the {d.n} test "
-        f"throws, p = {d.p:.2g})."
-    )
-
-
-def claims(folder: Path) -> list[str]:
-    """The issue's qualitative claims, checked against the anticipation study's tables.
-
-    Rates carry their 95 % Wilson interval and throw count; anticipation against classical
-    is tested pairwise on the shared throws (exact McNemar) when ``trials.csv`` is there.
-    """
-    lines = [archetype_claim(folder)]
-    rows = read_csv(folder / "success.csv")
-    log = read_csv(folder / "trials.csv") if (folder / "trials.csv").is_file() else []
-    for qdot in dict.fromkeys(r["qdot_max"] for r in rows):
-        row = {r["method"]: r for r in rows if r["qdot_max"] == qdot}
-        a, c, o = (float(row[m]["success"]) for m in ("anticipation", "classical", "oracle"))
-        rel = (a - c) / c if c else float("nan")
-        intervals = (
-            "the 95 % intervals overlap"
-            if _overlap(row["anticipation"], row["classical"])
-            else "outside each other's 95 % intervals"
-        )
-        paired = ""
-        if log:
-            test = stats.mcnemar(
-                outcomes(log, {"qdot_max": qdot, "method": "anticipation"}),
-                outcomes(log, {"qdot_max": qdot, "method": "classical"}),
-            )
-            paired = f"; paired on the same throws: {test.text()}, **{_verdict(test.p)}** at 5 %"
-        lines.append(
-            f"- At {float(qdot):g} rad/s: anticipation {_rate(row['anticipation'])}; classical "
-            f"{_rate(row['classical'])}; oracle {_rate(row['oracle'])}. Anticipation - "
-            f"classical = {100 * (a - c):+.1f} points ({100 * rel:+.1f} % relative), "
-            f"{intervals}{paired}; oracle bounds both: "
-            f"**{'yes' if o >= max(a, c) else 'no'}**."
-        )
-    checks = json.loads((folder / "summary.json").read_text())["bound_checks"]
-    beyond = sum(checks.values())
-    lines.append(
-        f"- Trials a method caught that the oracle missed (all speeds): {beyond} "
-        f"({', '.join(f'{k}: {v}' for k, v in checks.items())})."
-    )
-    return lines
-
-
-Pair = tuple[tuple[str, ...], dict[str, str], dict[str, str]]
-PAIRS: dict[str, tuple[Pair, ...]] = {
-    "joint_speed": (
-        (("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),
-        (("qdot_max",), {"method": "fused"}, {"method": "anticipation"}),
-        (("qdot_max",), {"method": "fused"}, {"method": "classical"}),
-    ),
-    "snr": (
-        (("snr_db",), {"method": "anticipation"}, {"method": "classical"}),
-        (("snr_db",), {"method": "fused"}, {"method": "anticipation"}),
-        (("snr_db",), {"method": "fused"}, {"method": "classical"}),
-    ),
-    "switching": (
-        (
-            ("samples",),
-            {"method": "anticipation (switch k)"},
-            {"method": "classical (start m)"},
-        ),
-    ),
-    "window": (((), {"L": "30"}, {"L": "20"}),),
-    "clusters": (
-        (
-            ("feature", "cluster"),
-            {"method": "anticipation (cluster)"},
-            {"method": "anticipation (all data)"},
-        ),
-    ),
-    "catch6": (
-        (("perception",), {"method": "anticipation"}, {"method": "classical"}),
-        (("perception",), {"method": "fused"}, {"method": "anticipation"}),
-        (("perception",), {"method": "fused"}, {"method": "classical"}),
-    ),
-    "static_thrower": (
-        (
-            ("thrower",),
-            {"method": "anticipation (static net)"},
-            {"method": "anticipation (varied net)"},
-        ),
-        (("thrower",), {"method": "anticipation (static net)"}, {"method": "classical"}),
-    ),
-}
-"""Per study: the columns that group the throws, and the two methods compared in each group."""
-
-
-def _label(match: dict[str, str]) -> str:
-    return ", ".join(v if k == "method" else f"{k} = {v}" for k, v in match.items())
-
-
-def paired_rows(name: str, folder: Path) -> list[dict[str, object]]:
-    """Exact McNemar tests of a study's compared methods, group by group."""
-    if name not in PAIRS or not (folder / "trials.csv").is_file():
-        return []
-    log = read_csv(folder / "trials.csv")
-    rows: list[dict[str, object]] = []
-    for group, first, second in PAIRS[name]:
-        for values in dict.fromkeys(tuple(r[g] for g in group) for r in log):
-            where = dict(zip(group, values, strict=True))
-            a, b = outcomes(log, {**where, **first}), outcomes(log, {**where, **second})
-            if not a or len(a) != len(b):
-                continue
-            test = stats.mcnemar(a, b)
-            rows.append(
-                {
-                    **where,
-                    "first": _label(first),
-                    "second": _label(second),
-                    "n": len(a),
-                    "difference_points": round(100 * (sum(a) - sum(b)) / len(a), 1),
-                    "b": test.b,
-                    "c": test.c,
-                    "p": float(f"{test.p:.2g}"),
-                    "at 5 %": _verdict(test.p),
-                }
-            )
-    return rows
-
-
-def _verdict(p: float) -> str:
-    return "significant" if p < 0.05 else "within noise"
 
 
 def parameters(folder: Path) -> list[str]:
@@ -242,6 +78,12 @@ def parameters(folder: Path) -> list[str]:
         "outside_fraction",
         "outside_radius",
         "aim_min_height",
+    )
+    selection = cfg.get("selection")
+    chosen = (
+        f"the `{selection}` rule of the layout selection"
+        if selection
+        else "the lowest test error of the layout's best fold"
     )
     return [
         f"- Arm: 3R, base {arm['base']} m, links {arm['l1']}/{arm['l2']}/{arm['l3']} m, "
@@ -261,49 +103,158 @@ def parameters(folder: Path) -> list[str]:
         f"- Networks: L = {cfg['L']}, neurons {cfg['neurons'][0]} to {cfg['neurons'][-1]}, "
         f"K = {cfg['folds']} folds (75/25), SCG <= {cfg['max_iter']} iterations, early stop "
         f"after {cfg['patience']}.",
+        f"- Layout selection: per sub-network, the layout with {chosen}. The layouts are "
+        "catchsim's own pick, not the dissertation's, which reports 5 neurons for one "
+        f"network and 9 (position) and 7 (velocity) for two; {one_network(folder)}.",
         f"- Methods: classical starts after m = {cfg['classical_m']} flight samples; "
         f"anticipation starts at phase-A sample L and switches to the classical fit after "
-        f"k = {cfg['switch_k']} flight samples; oracle = true flight with the near-miss rule.",
+        f"k = {cfg['switch_k']} flight samples; oracle = true flight with the near-miss rule "
+        "(`control/oracle.py`), an empirical bound, not one by construction: its near-miss "
+        "search is local, it never targets a flight passing 4.8 to 5 cm from the reachable "
+        "space and it does not check that the arm gets there in time, so every study with "
+        "an oracle counts the trials that break it (a method caught, the oracle missed).",
         "- Errors: position (m) and velocity (m/s) error = mean Euclidean distance between "
-        "predicted and true release over the test throws; `pos_rms`/`vel_rms` in the layout "
-        "tables = root of the summed per-axis test MSE of that sub-network.",
+        "predicted and true release over the test throws, assumed to be the dissertation's "
+        "measure (it does not define it); `pos_rms`/`vel_rms` in the layout tables = root of "
+        "the summed per-axis test MSE of that sub-network.",
         "- Static thrower: distance 3.5 m, lateral 0 m, other ranges as above, its own data "
         "with base seed + 100; clusters: scikit-learn KMeans, 3 clusters, n_init 10, "
-        "random_state = base seed.",
+        "random_state = base seed, fitted on the true features of the cross-validation "
+        "throws; test and catching throws assigned by the true feature and by the observed "
+        "one (the full-data network's predicted release from the first L samples; landing "
+        "point by ballistic flight to z = 0).",
         f"- Quick mode: {cfg['quick']}.",
     ]
 
 
-def study_section(name: str, title: str, folder: Path, figures: Path) -> list[str]:
-    """A study's tables (its ``*.md`` files) and figures (copied next to the page)."""
+def one_network(folder: Path) -> str:
+    """The one-network layout(s) the run picked, against the dissertation's 5 neurons."""
+    path = folder / "mccv_summary.csv"
+    if not path.is_file():
+        return "this run's picks are not recorded (no `mccv_summary.csv`)"
+    rows = [r for r in read_csv(path) if r["archetype"] == "one" and r.get("best_layout")]
+    if not rows:
+        return "this run's one-network pick is not recorded"
+    picks = []
+    for r in rows:
+        neurons = r["best_layout"].split()[-1]
+        named = f" (protocol `{r['protocol']}`)" if r.get("protocol") else ""
+        same = "the dissertation's" if neurons == "5" else "not the dissertation's 5"
+        picks.append(f"{neurons} neurons{named}, {same}")
+    return "for one network this run picked " + "; ".join(picks)
+
+
+def _seeds(records: Records) -> set[str]:
+    return {r["seed"] for r in records if r["seed"]}
+
+
+def throw_lines(source: Path, records: dict[str, Records]) -> list[str]:
+    """Which catching throws each chapter-4 study ran on, against the headline's, from
+    the studies' ``config.json`` and the throw seeds of their published records."""
+    head_cfg = source / "anticipation" / "config.json"
+    if not head_cfg.is_file():
+        return []
+    head = json.loads(head_cfg.read_text())["seeds"]["trials"]
+    head_seeds = _seeds(records.get("anticipation", []))
+    parts, shared = [], []
+    for name in CHAPTER_4:
+        cfg_path = source / name / "config.json"
+        if not cfg_path.is_file():
+            continue
+        seed = json.loads(cfg_path.read_text())["seeds"]["trials"]
+        mine = _seeds(records.get(name, []))
+        if mine and head_seeds:
+            shared.append(len(mine & head_seeds))
+            parts.append(f"{name} {seed} ({shared[-1]} of its {len(mine)} throws shared)")
+        else:
+            shared.append(-1)
+            parts.append(f"{name} {seed} (throw seeds not recorded)")
+    if not parts:
+        return []
+    verdict = (
+        "**disjoint from the headline's** (no throw seed in common)"
+        if all(n == 0 for n in shared)
+        else "**not all shown disjoint from the headline's**"
+    )
+    return [
+        f"- Catching throws: the headline study's dataset seed {head}; the chapter-4 "
+        f"studies' own, {verdict}: " + ", ".join(parts) + ". Cross-validation and test "
+        "throws, and so the networks, are shared."
+    ]
+
+
+def study_section(
+    name: str, title: str, folder: Path, figures: Path, log: Records
+) -> tuple[list[str], list[claims.PairedTest]]:
+    """A study's tables (its ``*.md`` files), paired tests, oracle counts and figures
+    (copied next to the page); also its paired tests."""
     lines = [f"## {title}", ""]
     if not folder.is_dir():
-        return lines + [f"Not run (no `{folder}`).", ""]
+        return lines + [f"Not run (no `{folder}`).", ""], []
     for md in sorted(folder.glob("*.md")):
         text = md.read_text().replace("## ", "### ", 1)
         lines += [text, ""]
-    pairs = paired_rows(name, folder)
+    archetypes = claims.archetype_rows(folder) if name == "anticipation" else []
+    if archetypes:
+        lines += [
+            "### Paired differences of the archetypes on the test throws",
+            "",
+            "Per-throw test errors of first minus second (lower is better); 95 % paired t "
+            "interval and p-value; level when the interval includes 0 or the difference is "
+            "under the tolerance.",
+            "",
+            markdown_table(archetypes, list(archetypes[0])),
+            "",
+        ]
+    tests = claims.paired_tests(name, log)
+    pairs = [t.row for t in tests]
     if pairs:
         lines += [
             "### Paired tests on the same throws",
             "",
             "first - second in points; b = throws only the first caught, c = only the "
-            "second; exact McNemar p (binomial test of b out of b + c at 0.5).",
+            "second; exact McNemar p (binomial test of b out of b + c at 0.5), significant "
+            "below 5 %. Group columns read `all` where the test pools their values.",
             "",
             markdown_table(pairs, list(pairs[0])),
             "",
         ]
+    oracle = claims.oracle_rows(name, log)
+    if oracle:
+        lines += ["### Oracle (empirical bound)", "", claims.oracle_summary(oracle), ""]
+        broken = [r for r in oracle if r["breaks"]]
+        if broken:
+            lines += [
+                "Groups where it broke (breaks = caught by the method, missed by the oracle; "
+                "oracle_only the reverse):",
+                "",
+                markdown_table(broken, list(broken[0])),
+                "",
+            ]
     for png in sorted(folder.glob("*.png")):
         target = figures / f"{name}_{png.name}"
         shutil.copyfile(png, target)
         lines += [f"![{name}: {png.stem}](figures/{target.name})", ""]
-    return lines
+    return lines, tests
+
+
+def publish(source: Path) -> dict[str, Records]:
+    """Every study's published per-trial records (studies without any left out)."""
+    records: dict[str, Records] = {}
+    for name, _ in STUDIES:
+        log = compact(name, source / name)
+        if log:
+            records[name] = log
+    return records
 
 
 def render(source: Path, out: Path) -> str:
-    """The whole page as Markdown (figures copied to ``out/figures``)."""
-    figures = out / "figures"
+    """The whole page as Markdown (figures copied to ``out/figures``, per-trial records
+    written to ``out/data``, with its ``README.md``)."""
+    figures, data = out / "figures", out / "data"
     figures.mkdir(parents=True, exist_ok=True)
+    records = publish(source)
+    written = [(n, write_records(r, data / f"{n}_trials.csv"), r) for n, r in records.items()]
     head = source / "anticipation"
     lines = [
         "# Results: the 3R catching study (chapters 3 and 4) and the 6-DOF catch (chapter 5)",
@@ -320,16 +271,40 @@ def render(source: Path, out: Path) -> str:
         "Every success rate comes with its trial count `n` and its 95 % Wilson score "
         "interval (`ci_low`, `ci_high`; error bars in the figures). Methods run on the same "
         "throws and noise, so differences between them are tested pairwise (exact McNemar "
-        "test on the throws where they disagree, `trials.csv` of each study): two "
-        "overlapping intervals do not by themselves mean the difference is noise.",
+        "test on the throws where they disagree): two overlapping intervals do not by "
+        "themselves mean the difference is noise. Each test is two-sided at 5 % on its own "
+        "(no correction for the number of tests on the page); a verdict says "
+        '"not significant" where p >= 0.05. The per-trial outcomes the tests use are '
+        "published in [data/](data/README.md), with a few lines of Python that recompute "
+        "a test. Chapter 4's studies catch on throws of their own "
+        "(`study_config.TRIAL_STREAMS`), and Parameters checks from the published throw "
+        "seeds that none of them is among the headline study's.",
         "",
     ]
     if head.is_dir():
-        lines += ["## Parameters", "", *parameters(head), "", "## Claims", "", *claims(head), ""]
+        lines += [
+            "## Parameters",
+            "",
+            *parameters(head),
+            *throw_lines(source, records),
+            "",
+            "## Claims",
+            "",
+            *claims.claims(head, records.get("anticipation", [])),
+            "",
+        ]
     if NOTES.is_file():
         lines += [NOTES.read_text(), ""]
+    example: Example | None = None
     for name, title in STUDIES:
-        lines += study_section(name, title, source / name, figures)
+        section, tests = study_section(name, title, source / name, figures, records.get(name, []))
+        lines += section
+        if example is None and tests:
+            path = next(p for n, p, _ in written if n == name)
+            t = tests[0]
+            example = Example(path.name, t.first, t.second, t.row["b"], t.row["c"], t.row["p"])
+    if written:
+        (data / "README.md").write_text(readme(written, example))
     return "\n".join(lines).rstrip() + "\n"
 
 

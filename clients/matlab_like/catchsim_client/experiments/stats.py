@@ -129,6 +129,12 @@ def paired_difference(
     first, second : sequence of float, length n >= 2
         The same throws' values under two methods.
 
+    Returns
+    -------
+    PairedDifference
+        When every pair differs by the same amount (two identical predictors, say) the
+        interval is that amount and p is 1 if it is 0, else 0; the t-test is undefined.
+
     Raises
     ------
     ValueError
@@ -139,6 +145,9 @@ def paired_difference(
         raise ValueError(f"second: {s.shape[0]} values against {a.shape[0]} in first")
     if a.size < 2:
         raise ValueError(f"first: needs at least two pairs, got {a.size}")
+    d = a - s
+    if np.all(d == d[0]):
+        return PairedDifference(float(d[0]), float(d[0]), float(d[0]), float(d[0] == 0), a.size)
     test = ttest_rel(a, s)
     ci = test.confidence_interval(confidence)
     return PairedDifference(
