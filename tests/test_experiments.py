@@ -1,4 +1,5 @@
-"""The 3R studies: fixed-seed reproducibility, the dataset cache and the oracle's near-miss rule."""
+"""The 3R studies: fixed-seed reproducibility, the studies' throws, observable clusters, the
+dataset cache and the oracle's near-miss rule."""
 
 from __future__ import annotations
 
@@ -14,16 +15,20 @@ from catchsim_client.control.oracle import BoundOracle
 from catchsim_client.control.sim3r import simulate_trial
 from catchsim_client.control.strategies import OraclePredictor
 from catchsim_client.control.trial import Trial
-from catchsim_client.experiments import results_page
+from catchsim_client.dataset import generate
+from catchsim_client.experiments import claims
 from catchsim_client.experiments.cache import cached_dataset
+from catchsim_client.experiments.clusters import landing_points
 from catchsim_client.experiments.stats import mcnemar, paired_difference, wilson_interval
 from catchsim_client.experiments.study_config import (
+    TRIAL_STREAMS,
     StudyConfig,
     add_common_arguments,
     config_from_args,
     describe,
     throw_distribution,
 )
+from catchsim_client.experiments.trial_data import compact
 from catchsim_client.predictors.parabola import Parabola
 
 
@@ -51,14 +56,85 @@ def test_quick_anticipation_is_reproducible(tmp_path: Path) -> None:
         assert (float(r["ci_low"]), float(r["ci_high"])) == wilson_interval(caught, n)
     with (a / "trials.csv").open() as fh:
         log = list(csv.DictReader(fh))
-    assert list(log[0]) == ["qdot_max", "method", "trial", "caught"]
+    assert list(log[0]) == ["qdot_max", "method", "trial", "seed", "caught"]
     for r in table:
         mine = [t for t in log if t["method"] == r["method"]]
         assert len(mine) == 12 and sum(t["caught"] == "1" for t in mine) == int(r["caught"])
+    # The throw seeds are the dataset's, in trial order.
+    dist, _ = throw_distribution()
+    seeds = generate(12, StudyConfig(seed=7).seeds["trials"], dist, 40.0).seeds
+    assert [int(t["seed"]) for t in log[:12]] == [int(x) for x in seeds]
     # The page computes the paired test and the archetype comparison from these files.
-    claims = results_page.claims(a)
-    assert "exact McNemar p" in claims[1] and "n = 12" in claims[1]
-    assert "paired t-test over the 100 test throws" in claims[0]
+    lines = claims.claims(a, compact("anticipation", a))
+    assert "exact McNemar p" in lines[1] and "n = 12" in lines[1]
+    assert "paired t-test over the 100 test throws" in lines[0]
+
+
+def test_chapter4_studies_catch_on_throws_of_their_own() -> None:
+    parser = argparse.ArgumentParser()
+    add_common_arguments(parser)
+    args = parser.parse_args([])
+    args.seed, args.quick = 2, False
+    seeds = {name: config_from_args(args, name).seeds for name in TRIAL_STREAMS}
+    head = seeds["anticipation"]
+    assert head == {"cv": 2001, "test": 2002, "trials": 2003, "mccv": 2004}
+    chapter4 = ("snr", "switching", "joint_speed", "window", "clusters", "static_thrower")
+    trials = [seeds[n]["trials"] for n in chapter4]
+    # Apart from each other, from the headline's, from the fused method's calibration
+    # throws (+ 5) and from the next base seed's data.
+    assert len(set(trials)) == len(trials)
+    assert set(trials).isdisjoint({2001, 2002, 2003, 2004, 2005})
+    assert all(2000 < t < 3000 for t in trials)
+    # The networks' data are shared.
+    for name in chapter4:
+        assert {k: v for k, v in seeds[name].items() if k != "trials"} == {
+            k: v for k, v in head.items() if k != "trials"
+        }
+    with pytest.raises(ValueError, match="no catching-throw stream"):
+        config_from_args(args, "no_such_study")
+
+
+def test_clusters_landing_point_of_a_release_is_the_throwers() -> None:
+    dist, _ = throw_distribution()
+    ds = generate(25, 11, dist, 40.0)
+    np.testing.assert_allclose(landing_points(ds.release), ds.landing[:, :2], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_quick_clusters_assigns_by_truth_and_by_prediction(tmp_path: Path) -> None:
+    out = tmp_path / "clusters"
+    argv = ["experiment", "clusters", "--quick", "--out", str(out), "--cache"]
+    assert main([*argv, str(tmp_path / "cache"), "--trials", "12", "--workers", "1"]) == 0
+    with (out / "clusters.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    with (out / "trials.csv").open() as fh:
+        log = list(csv.DictReader(fh))
+    assert (
+        {r["assignment"] for r in table} == {r["assignment"] for r in log} == {"true", "observed"}
+    )
+    true_cluster = {
+        (r["feature"], r["trial"]): r["cluster"]
+        for r in log
+        if r["assignment"] == "true" and r["method"] == "classical"
+    }
+    for feature in ("release_velocity", "landing_point"):
+        for assignment in ("true", "observed"):
+            mine = [
+                r
+                for r in log
+                if (r["feature"], r["assignment"], r["method"])
+                == (feature, assignment, "classical")
+            ]
+            # Every throw once, under its study-wide number, in one cluster.
+            assert sorted(int(r["trial"]) for r in mine) == list(range(12))
+            for row in (
+                r for r in table if (r["feature"], r["assignment"]) == (feature, assignment)
+            ):
+                here = [r for r in mine if r["cluster"] == row["cluster"]]
+                moved = sum(true_cluster[feature, r["trial"]] != row["cluster"] for r in here)
+                assert int(row["n"]) == len(here)
+                assert int(row["other_true_cluster"]) == moved
+    assert (out / "clusters.png").is_file()
 
 
 def test_wilson_interval_matches_textbook_values() -> None:
@@ -103,6 +179,12 @@ def test_paired_difference_sees_a_shift_the_scatter_hides() -> None:
     assert not noise.significant and noise.low < noise.mean < noise.high
     with pytest.raises(ValueError, match="second"):
         paired_difference([0.1, 0.2], [0.1])
+    # Identical predictors: no scatter, no t-test; the interval is the difference itself.
+    same = paired_difference(base, base)
+    assert (same.mean, same.low, same.high, same.p) == (0.0, 0.0, 0.0, 1.0)
+    assert not same.significant
+    offset = paired_difference([2.0, 3.0, 5.0], [1.0, 2.0, 4.0])
+    assert (offset.low, offset.high, offset.p) == (1.0, 1.0, 0.0) and offset.significant
 
 
 def test_dataset_cache_keys_on_parameters(tmp_path: Path) -> None:
