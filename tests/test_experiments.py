@@ -48,7 +48,13 @@ def test_quick_anticipation_is_reproducible(tmp_path: Path) -> None:
     with (a / "success.csv").open() as fh:
         table = list(csv.DictReader(fh))
     rows = {r["method"]: float(r["success"]) for r in table}
-    assert set(rows) == {"classical", "anticipation", "oracle", "fused"}
+    with (a / "mccv_summary.csv").open() as fh:
+        layouts = {
+            r["protocol"]: r["best_layout"] for r in csv.DictReader(fh) if r["archetype"] == "two"
+        }
+    # the dissertation's protocol gets a row of its own when it chose another network
+    extra = {"anticipation (test-selected)"} if layouts["test"] != layouts["clean"] else set()
+    assert set(rows) == {"classical", "anticipation", "oracle", "fused"} | extra
     assert rows["oracle"] >= max(rows["classical"], rows["anticipation"])
     for r in table:
         n, caught = int(r["n"]), int(r["caught"])
@@ -66,8 +72,11 @@ def test_quick_anticipation_is_reproducible(tmp_path: Path) -> None:
     assert [int(t["seed"]) for t in log[:12]] == [int(x) for x in seeds]
     # The page computes the paired test and the archetype comparison from these files.
     lines = claims.claims(a, compact("anticipation", a))
-    assert "exact McNemar p" in lines[1] and "n = 12" in lines[1]
-    assert "paired t-test over the 100 test throws" in lines[0]
+    archetypes = [line for line in lines if line.startswith("- Two networks beat one")]
+    rates = [line for line in lines if line.startswith("- At 3 rad/s")]
+    assert [("`clean`" in a, "`test`" in a) for a in archetypes] == [(True, False), (False, True)]
+    assert all("paired t-test over the 100 test throws" in a for a in archetypes)
+    assert len(rates) == 1 and "exact McNemar p" in rates[0] and "n = 12" in rates[0]
 
 
 def test_chapter4_studies_catch_on_throws_of_their_own() -> None:
