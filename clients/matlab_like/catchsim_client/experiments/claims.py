@@ -40,6 +40,11 @@ PAIRS: dict[str, tuple[Pair, ...]] = {
         (("qdot_max",), {"method": "fused"}, {"method": "classical"}),
         (("qdot_max",), {"method": "anticipation (test-selected)"}, {"method": "anticipation"}),
     ),
+    "anticipation_dissertation": (
+        (("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),
+        (("qdot_max",), {"method": "fused"}, {"method": "anticipation"}),
+        (("qdot_max",), {"method": "anticipation (clean)"}, {"method": "anticipation"}),
+    ),
     "joint_speed": (
         (("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),
         (("qdot_max",), {"method": "fused"}, {"method": "anticipation"}),

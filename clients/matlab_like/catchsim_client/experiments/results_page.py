@@ -29,6 +29,11 @@ from catchsim_client.experiments.trial_data import (
 
 STUDIES = (
     ("anticipation", "Chapter 3: networks and catching success"),
+    (
+        "anticipation_dissertation",
+        "Chapter 3 under the dissertation's protocol (networks selected on the test set, "
+        "AWGN against the mean square, noisy true velocities)",
+    ),
     ("lcurve", "Chapter 3: error against L (figure 3.6)"),
     ("snr", "Chapter 4: sensor SNR"),
     ("switching", "Chapter 4: start sample m and switch sample k"),
@@ -41,6 +46,8 @@ STUDIES = (
 )
 COMMANDS = (
     "catchsim experiment anticipation --out results/anticipation --cache results/cache\n"
+    "catchsim experiment anticipation --out results/anticipation_dissertation \\\n"
+    "  --cache results/cache --noise dissertation --selection test\n"
     "for s in lcurve snr switching joint_speed window clusters static_thrower; do\n"
     "  catchsim experiment $s --out results/$s --cache results/cache --trials 300\n"
     "done\n"
@@ -194,7 +201,7 @@ def study_section(
     for md in sorted(folder.glob("*.md")):
         text = md.read_text().replace("## ", "### ", 1)
         lines += [text, ""]
-    archetypes = claims.archetype_rows(folder) if name == "anticipation" else []
+    archetypes = claims.archetype_rows(folder) if name.startswith("anticipation") else []
     if archetypes:
         lines += [
             "### Paired differences of the archetypes on the test throws",

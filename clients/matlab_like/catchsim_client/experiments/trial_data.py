@@ -21,6 +21,7 @@ Records = list[dict[str, str]]
 
 GROUPS: dict[str, tuple[str, ...]] = {
     "anticipation": ("qdot_max",),
+    "anticipation_dissertation": ("qdot_max",),
     "snr": ("snr_db",),
     "switching": ("samples",),
     "joint_speed": ("qdot_max",),
