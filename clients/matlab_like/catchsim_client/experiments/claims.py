@@ -436,9 +436,8 @@ def _oracle_verdict(log: Records, where: Match, methods: Sequence[str]) -> str:
         )
     return (
         f"oracle (empirical bound) above both: **{'yes' if above else 'no'}** "
-        f"({len(broken)} trials break it, caught by a method and missed by the oracle; "
-        + "; ".join(parts)
-        + ")"
+        f"({len(broken)} {'trial breaks' if len(broken) == 1 else 'trials break'} it, "
+        "caught by a method and missed by the oracle; " + "; ".join(parts) + ")"
     )
 
 

@@ -86,12 +86,19 @@ def parameters(folder: Path) -> list[str]:
         "outside_radius",
         "aim_min_height",
     )
-    selection = cfg.get("selection")
-    chosen = (
-        f"the `{selection}` rule of the layout selection"
-        if selection
-        else "the lowest test error of the layout's best fold"
-    )
+    chosen = {
+        "clean": "the lowest mean validation error over its folds (`--selection clean`; the "
+        "test set is used once, afterwards, for the errors)",
+        "test": "the lowest test error of the layout's best fold (`--selection test`, the "
+        "dissertation's protocol)",
+    }[cfg.get("selection", "test")]
+    noise = {
+        "sensor": "`--noise sensor`: the SNR taken against each series' variance, so the "
+        "noise does not depend on where the world origin is, and velocities fitted from the "
+        "noisy positions (5-sample causal line)",
+        "dissertation": "`--noise dissertation`: the SNR taken against each series' mean "
+        "square, and velocities = true velocity + AWGN, as the dissertation's data",
+    }[cfg.get("noise", "dissertation")]
     return [
         f"- Arm: 3R, base {arm['base']} m, links {arm['l1']}/{arm['l2']}/{arm['l3']} m, "
         f"joint limits {[round(q, 4) for q in arm['q_min']]} to "
@@ -101,7 +108,7 @@ def parameters(folder: Path) -> list[str]:
         f"- Catch: ball within {cfg['catch_radius']} m of the end-effector during the flight.",
         f"- Tracker: ideal (truth + AWGN per coordinate series), {cfg['rate_hz']} Hz; SNR "
         f"{cfg['train_snr_db']} dB for training and test throws, {cfg['catch_snr_db']} dB "
-        "for the catching trials.",
+        f"for the catching trials; {noise}.",
         f"- Throws: {data['throws_source']}: "
         + ", ".join(f"{k} {throws[k]}" for k in keep if k in throws)
         + ".",
