@@ -277,7 +277,8 @@ def oracle_summary(rows: Sequence[dict[str, Any]]) -> str:
         total[1] += r["n"]
     broken = sum(b for b, _ in per.values())
     return (
-        f"Oracle (empirical bound) broken on **{broken}** trials, a throw counted once per "
+        f"Oracle (empirical bound) broken on **{broken}** trial{'' if broken == 1 else 's'}, "
+        "a throw counted once per "
         "group it ran in (caught by the method, missed by the oracle on the same throw): "
         + ", ".join(f"{m} {b} of {n}" for m, (b, n) in per.items())
         + "."
