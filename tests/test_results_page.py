@@ -215,7 +215,7 @@ def test_results_page_publishes_records_and_the_readme_recomputes_its_test(
     for name in ("anticipation", "joint_speed"):
         with (out / "data" / f"{name}_trials.csv").open() as fh:
             assert fh.readline().strip() == "qdot_max,method,trial,seed,caught"
-    assert "Oracle (empirical bound) broken on **1** trials" in page  # anticipation's 37
+    assert "Oracle (empirical bound) broken on **1** trial," in page  # anticipation's 37
     assert "anticipation 1 of 40" in page  # joint_speed: the oracle missed 22
     assert "**disjoint from the headline's** (no throw seed in common)" in page
     assert "joint_speed 33 (0 of its 40 throws shared)" in page
