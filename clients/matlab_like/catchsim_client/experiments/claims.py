@@ -115,6 +115,11 @@ PAIRS: dict[str, tuple[Pair, ...]] = {
         (("perception",), {"method": "fused"}, {"method": "anticipation"}),
         (("perception",), {"method": "fused"}, {"method": "classical"}),
     ),
+    "catch6_dissertation": (
+        (("perception",), {"method": "anticipation"}, {"method": "classical"}),
+        (("perception",), {"method": "fused"}, {"method": "anticipation"}),
+        (("perception",), {"method": "fused"}, {"method": "classical"}),
+    ),
     "catch6_ceilings": (
         (("perception",), {"method": "oracle_from_L"}, {"method": "oracle_from_m"}),
     ),

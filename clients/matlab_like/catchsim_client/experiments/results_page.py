@@ -42,6 +42,11 @@ STUDIES = (
     ("clusters", "Chapter 4: clustered training sets"),
     ("static_thrower", "Chapter 4: static thrower"),
     ("catch6", "Chapter 5: the 6-DOF arm catches over the wire (xArm6, DMP, camera)"),
+    (
+        "catch6_dissertation",
+        "Chapter 5 under the dissertation's protocol (networks selected on the test set, "
+        "AWGN against the mean square)",
+    ),
     ("catch6_ceilings", "Chapter 5: perfect predictors with the real ones' timing"),
 )
 COMMANDS = (
@@ -52,6 +57,8 @@ COMMANDS = (
     "  catchsim experiment $s --out results/$s --cache results/cache --trials 300\n"
     "done\n"
     "catchsim experiment catch6 --out results/catch6 --cache results/cache\n"
+    "catchsim experiment catch6 --out results/catch6_dissertation --cache results/cache \\\n"
+    "  --noise dissertation --selection test\n"
     "catchsim experiment catch6 --out results/catch6_ceilings --cache results/cache \\\n"
     "  --no-ideal --methods oracle_from_L,oracle_from_m\n"
     "catchsim experiment results --from results --out docs"

@@ -29,6 +29,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "clusters": ("feature", "assignment", "cluster"),
     "static_thrower": ("thrower",),
     "catch6": ("perception",),
+    "catch6_dissertation": ("perception",),
     "catch6_ceilings": ("perception",),
 }
 """Per study with per-trial records: the columns that group its throws."""
@@ -161,7 +162,7 @@ def readme(files: Sequence[tuple[str, Path, Records]], example: Example | None) 
         "clusters": "In `clusters`, `trial` numbers the study's catching throws, so a "
         "throw keeps its number in both assignments (`true`, `observed`) and in whichever "
         "cluster each puts it.",
-        "catch6": "In `catch6` and `catch6_ceilings`, `seed` is the thrower's seed of the "
+        "catch6": "In the `catch6` studies, `seed` is the thrower's seed of the "
         "throw (the study's `trials.csv` also has the server's reset seed).",
     }
     lines += [f"\n{text}" for name, text in notes.items() if name in names]
