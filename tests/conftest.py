@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from catchsim_client.client import Client
@@ -61,3 +62,22 @@ def client(request: pytest.FixtureRequest, zclient: Client, hclient: Client) -> 
     c.stop()
     c.set_synchronous(True)
     return c
+
+
+@pytest.fixture
+def linear_throws() -> Callable[[int, int], tuple[np.ndarray, np.ndarray]]:
+    """``make(n, seed) -> (X, Y)``: n synthetic throws for the network sweeps' tests.
+
+    X, shape (n, 4, 6), holds four samples (m, m/s) on the straight line to the release
+    state Y, shape (n, 6), plus 1 mm / 1 mm/s of noise, so a network can learn Y from X.
+    """
+
+    def make(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+        rng = np.random.default_rng(seed)
+        Y = np.column_stack([rng.uniform(2.5, 3.5, (n, 3)), rng.uniform(-3, 3, (n, 3))])
+        t = np.arange(4)[None, :, None] * 0.01
+        pos = Y[:, None, :3] - Y[:, None, 3:] * (0.2 - t)
+        X = np.concatenate([pos, np.broadcast_to(Y[:, None, 3:], pos.shape)], axis=2)
+        return X + rng.normal(0, 1e-3, X.shape), Y
+
+    return make

@@ -174,19 +174,10 @@ def test_shared_rows_train_like_networks_one_at_a_time(neurons, outputs, rtol):
             np.testing.assert_allclose(alone.weights[name][0], got, rtol=0, atol=100 * rtol)
 
 
-def _throws(n, seed):
-    rng = np.random.default_rng(seed)
-    Y = np.column_stack([rng.uniform(2.5, 3.5, (n, 3)), rng.uniform(-3, 3, (n, 3))])
-    t = np.arange(4)[None, :, None] * 0.01
-    pos = Y[:, None, :3] - Y[:, None, 3:] * (0.2 - t)
-    X = np.concatenate([pos, np.broadcast_to(Y[:, None, 3:], pos.shape)], axis=2)
-    return X + rng.normal(0, 1e-3, X.shape), Y
-
-
 @pytest.mark.parametrize("archetype", ["two", "four"])
-def test_mccv_selects_and_reports(archetype, tmp_path):
-    Xc, Yc = _throws(120, 7)
-    Xt, Yt = _throws(60, 8)
+def test_mccv_selects_and_reports(archetype, tmp_path, linear_throws):
+    Xc, Yc = linear_throws(120, 7)
+    Xt, Yt = linear_throws(60, 8)
     result = run_mccv(Xc, Yc, Xt, Yt, archetype, neurons=[2, 4], folds=3, max_iter=150)
     n_sub = len(ARCHETYPES[archetype].subnets)
     assert result.val_mse.shape == (2, n_sub, 3)

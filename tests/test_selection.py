@@ -4,6 +4,7 @@ blindness to the test targets, and the model cache keeping both protocols' model
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -73,20 +74,11 @@ def test_unknown_protocol_is_refused() -> None:
         check_protocol("best")
 
 
-def _throws(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    Y = np.column_stack([rng.uniform(2.5, 3.5, (n, 3)), rng.uniform(-3, 3, (n, 3))])
-    t = np.arange(4)[None, :, None] * 0.01
-    pos = Y[:, None, :3] - Y[:, None, 3:] * (0.2 - t)
-    X = np.concatenate([pos, np.broadcast_to(Y[:, None, 3:], pos.shape)], axis=2)
-    return X + rng.normal(0, 1e-3, X.shape), Y
-
-
-def test_clean_protocol_never_reads_the_test_targets() -> None:
+def test_clean_protocol_never_reads_the_test_targets(linear_throws: Callable) -> None:
     """With every test target NaN the clean protocol still selects, exactly as with the
     real targets; the dissertation's protocol, which selects on the test set, cannot."""
-    Xc, Yc = _throws(120, 7)
-    Xt, Yt = _throws(60, 8)
+    Xc, Yc = linear_throws(120, 7)
+    Xt, Yt = linear_throws(60, 8)
     sweep = {"archetype": "two", "neurons": [2, 4, 6], "folds": 3, "max_iter": 150}
     real = run_mccv(Xc, Yc, Xt, Yt, **sweep)
     blind = run_mccv(Xc, Yc, Xt, np.full_like(Yt, np.nan), **sweep)

@@ -15,6 +15,7 @@ import argparse
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 from catchsim_client.experiments import claims
 from catchsim_client.experiments.tables import markdown_table
@@ -204,6 +205,11 @@ def throw_lines(source: Path, records: dict[str, Records]) -> list[str]:
     ]
 
 
+def _table_block(title: str, caption: str, rows: list[dict[str, Any]]) -> list[str]:
+    """A titled table with its caption, as page lines."""
+    return [f"### {title}", "", caption, "", markdown_table(rows, list(rows[0])), ""]
+
+
 def study_section(
     name: str, title: str, folder: Path, figures: Path, log: Records
 ) -> tuple[list[str], list[claims.PairedTest]]:
@@ -217,29 +223,23 @@ def study_section(
         lines += [text, ""]
     archetypes = claims.archetype_rows(folder) if name.startswith("anticipation") else []
     if archetypes:
-        lines += [
-            "### Paired differences of the archetypes on the test throws",
-            "",
+        lines += _table_block(
+            "Paired differences of the archetypes on the test throws",
             "Per-throw test errors of first minus second (lower is better); 95 % paired t "
             "interval and p-value; level when the interval includes 0 or the difference is "
             "under the tolerance.",
-            "",
-            markdown_table(archetypes, list(archetypes[0])),
-            "",
-        ]
+            archetypes,
+        )
     tests = claims.paired_tests(name, log)
     pairs = [t.row for t in tests]
     if pairs:
-        lines += [
-            "### Paired tests on the same throws",
-            "",
+        lines += _table_block(
+            "Paired tests on the same throws",
             "first - second in points; b = throws only the first caught, c = only the "
             "second; exact McNemar p (binomial test of b out of b + c at 0.5), significant "
             "below 5 %. Group columns read `all` where the test pools their values.",
-            "",
-            markdown_table(pairs, list(pairs[0])),
-            "",
-        ]
+            pairs,
+        )
     oracle = claims.oracle_rows(name, log)
     if oracle:
         lines += ["### Oracle (empirical bound)", "", claims.oracle_summary(oracle), ""]
