@@ -97,7 +97,7 @@ def blueprint() -> Any:
     )
     return rrb.Blueprint(
         rrb.Horizontal(scene, side, column_shares=[3, 1]),
-        rrb.TimePanel(timeline="frame", play_state="following"),
+        rrb.TimePanel(timeline="frame"),
         collapse_panels=True,
     )
 

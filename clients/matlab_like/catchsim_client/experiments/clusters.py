@@ -208,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
                 errors = _errors(training.model, data.test, test_index, cfg.L)
                 trials = [data.trials[i] for i in index]
                 tags = {"feature": feature, "assignment": assignment, "cluster": c}
-                for row in run_methods(trials, cfg, strategies, log, index, **tags):
+                for row in run_methods(trials, cfg, strategies, log, index.tolist(), **tags):
                     row["cv_throws"] = int(np.sum(cv_l == c))
                     row["other_true_cluster"] = int(np.sum(labels["true", "trials"][index] != c))
                     row["test_throws"] = int(test_index.size)
