@@ -282,3 +282,33 @@ def test_an_embedded_server_that_cannot_start_raises_with_its_output() -> None:
         server.start()
     assert "no_such_scene" in str(excinfo.value)
     assert server.process is None or server.process.poll() is not None
+
+
+@pytest.mark.parametrize("transport", ["http", "zenoh", "zmq"])
+def test_an_embedded_server_retries_on_fresh_ports_when_one_is_taken(transport: str) -> None:
+    from catchsim_client.embedded import EmbeddedServer, free_port
+
+    # a port found free can be taken before the server binds it; here it is taken for sure
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        taken = held.getsockname()[1]
+        first = [free_port() for _ in range(3)]
+        first[("http", "zenoh", "zmq").index(transport)] = taken
+        handed = iter([*first, *(free_port() for _ in range(3))])
+        server = EmbeddedServer(
+            "catch_3r", ports=lambda: next(handed), extra_args=["--camera", "off"]
+        )
+        try:
+            server.start()
+            refusals = [line for line in server.output if "Address already in use" in line]
+            assert len(refusals) == 1 and str(taken) in refusals[0]
+            assert taken not in (server.zmq_port, int(server.http_url.rsplit(":", 1)[1]))
+            assert not server.zenoh_endpoint.endswith(f":{taken}")
+            wire = ZenohWire([server.zenoh_endpoint], client_id="retried")
+            try:
+                assert wire.call("get_status", {})["step"] == 0
+            finally:
+                wire.close()
+        finally:
+            server.stop()

@@ -11,9 +11,15 @@ import socket
 import subprocess
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 READY = "catchsim-server ready"
+
+
+BIND_ATTEMPTS = 3
+"""Starts an :class:`EmbeddedServer` tries before it gives up on finding free ports."""
+PORT_TAKEN = "Address already in use"
+"""What the server's refusal to start says when a port it was given is taken."""
 
 
 def free_port() -> int:
@@ -77,6 +83,12 @@ class EmbeddedServer:
     extra_args : sequence of str
         More ``catchsim-server`` flags.
     startup_timeout : float, s
+    ports : callable, optional
+        ``ports() -> int``: the next port to try on 127.0.0.1, three per start (HTTP,
+        zenoh, ZMQ); by default :func:`free_port`. A port found free can be taken before
+        the server binds it (an outgoing connection's ephemeral port, say), so a start the
+        server refuses with "Address already in use" is retried on fresh ports, up to
+        :data:`BIND_ATTEMPTS` times.
 
     Attributes
     ----------
@@ -96,18 +108,40 @@ class EmbeddedServer:
         token: str | None = None,
         extra_args: Sequence[str] = (),
         startup_timeout: float = 60.0,
+        ports: Callable[[], int] = free_port,
     ) -> None:
         self.scene = scene
         self.seed = seed
         self.token = token
         self.extra_args = list(extra_args)
         self.startup_timeout = startup_timeout
+        self.ports = ports
         self.process: subprocess.Popen[str] | None = None
         self.output: list[str] = []
 
     def start(self) -> EmbeddedServer:
-        """Start the server and wait for its ready line."""
-        http_port, zenoh_port, self.zmq_port = free_port(), free_port(), free_port()
+        """Start the server and wait for its ready line (on fresh ports while one it was
+        given turns out to be taken)."""
+        attempt = 1
+        while True:
+            try:
+                self.process = start_until_ready(
+                    self._command(), self._env(), self.startup_timeout, self.output
+                )
+                return self
+            except RuntimeError as exc:
+                if PORT_TAKEN not in str(exc) or attempt == BIND_ATTEMPTS:
+                    raise
+                attempt += 1
+
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env.pop("CATCHSIM_TOKEN", None)
+        return env
+
+    def _command(self) -> list[str]:
+        """The server's command line, on three new ports."""
+        http_port, zenoh_port, self.zmq_port = self.ports(), self.ports(), self.ports()
         self.http_url = f"http://127.0.0.1:{http_port}"
         self.zenoh_endpoint = f"tcp/127.0.0.1:{zenoh_port}"
         cmd = [
@@ -126,12 +160,9 @@ class EmbeddedServer:
             str(self.seed),
             *self.extra_args,
         ]
-        env = dict(os.environ)
-        env.pop("CATCHSIM_TOKEN", None)
         if self.token is not None:
             cmd += ["--token", self.token]
-        self.process = start_until_ready(cmd, env, self.startup_timeout, self.output)
-        return self
+        return cmd
 
     def stop(self) -> None:
         """Terminate the server (kill it if it does not exit within 5 s)."""
