@@ -31,15 +31,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from catchsim_client.control.strategies import AnticipationStrategy, Strategy
+from catchsim_client.control.strategies import AnticipationStrategy
 from catchsim_client.dataset import ThrowDataset, anticipation_arrays
 from catchsim_client.experiments.cache import cached_training
 from catchsim_client.experiments.figures import legend_outside, rate_errorbars, save_figure
-from catchsim_client.experiments.kinematic_trials import FNNRelease
+from catchsim_client.experiments.kinematic_trials import FNNRelease, simulate
 from catchsim_client.experiments.study import (
     begin,
     finish,
-    run_methods,
+    record_methods,
     standard_strategies,
     subset,
 )
@@ -53,6 +53,8 @@ FEATURES = ("release_velocity", "landing_point")
 """Clustering features: release velocity (3 components, m/s), landing point (x, y; m)."""
 ASSIGNMENTS = ("true", "observed")
 """How test and catching throws find their cluster: true feature, or the predicted one."""
+METHODS = ("classical", "anticipation (all data)", "anticipation (cluster)", "oracle")
+"""The methods compared in each cluster, in table order."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -166,6 +168,16 @@ def run(args: argparse.Namespace) -> int:
     # The full-data layouts: a whole sweep per cluster would cost six full sweeps.
     sweep = {**cfg.sweep(), "neurons": tuple(sorted(set(full.best_layout.values())))}
     base = standard_strategies(cfg, full.model)
+    # Methods that do not depend on the clusters run once on all catching throws; a
+    # throw's outcome is the same in whichever cluster and assignment it is counted.
+    shared = {
+        name: dict(enumerate(simulate(data.trials, base[key], cfg, name)))
+        for name, key in (
+            ("classical", "classical"),
+            ("anticipation (all data)", "anticipation"),
+            ("oracle", "oracle"),
+        )
+    }
     seen = {
         "test": observed_features(full.model, data.test, cfg.L),
         "trials": observed_features(full.model, data.trials_ds, cfg.L),
@@ -192,23 +204,26 @@ def run(args: argparse.Namespace) -> int:
                 cfg.train_workers,
                 selection=cfg.selection,
             )
-            strategies: dict[str, Strategy] = {
-                "classical": base["classical"],
-                "anticipation (all data)": base["anticipation"],
-                "anticipation (cluster)": AnticipationStrategy(
-                    FNNRelease(training.model), cfg.switch_k, cfg.L
-                ),
-                "oracle": base["oracle"],
-            }
+            members = {a: np.flatnonzero(labels[a, "trials"] == c) for a in ASSIGNMENTS}
+            # the cluster's network once on every throw either assignment gives it
+            union = np.union1d(*members.values()).tolist()
+            own = simulate(
+                [data.trials[i] for i in union],
+                AnticipationStrategy(FNNRelease(training.model), cfg.switch_k, cfg.L),
+                cfg,
+                f"anticipation (cluster) feature={feature} cluster={c}",
+            )
+            outcomes = {**shared, "anticipation (cluster)": dict(zip(union, own, strict=True))}
             for assignment in ASSIGNMENTS:
-                index = np.flatnonzero(labels[assignment, "trials"] == c)
+                index = members[assignment]
                 if index.size == 0:
                     continue
                 test_index = np.flatnonzero(labels[assignment, "test"] == c)
                 errors = _errors(training.model, data.test, test_index, cfg.L)
                 trials = [data.trials[i] for i in index]
                 tags = {"feature": feature, "assignment": assignment, "cluster": c}
-                for row in run_methods(trials, cfg, strategies, log, index.tolist(), **tags):
+                results = {name: [outcomes[name][i] for i in index.tolist()] for name in METHODS}
+                for row in record_methods(results, trials, log, index.tolist(), **tags):
                     row["cv_throws"] = int(np.sum(cv_l == c))
                     row["other_true_cluster"] = int(np.sum(labels["true", "trials"][index] != c))
                     row["test_throws"] = int(test_index.size)

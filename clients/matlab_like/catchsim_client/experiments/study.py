@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from catchsim_client.control.sim3r import TrialResult
 from catchsim_client.control.strategies import Strategy
 from catchsim_client.control.trial import Trial
 from catchsim_client.dataset import ThrowDataset
@@ -138,18 +139,33 @@ def run_methods(
     results page tests methods on. ``trial`` is ``ids[i]`` for ``trials[i]`` (default
     ``i``), so a study that runs subsets of its trials can number them as in the whole.
     """
+    label = " ".join(f"{k}={v}" for k, v in columns.items())
+    results = {
+        name: simulate(trials, s, cfg, f"{name} {label}".strip()) for name, s in strategies.items()
+    }
+    return record_methods(results, trials, log, ids, **columns)
+
+
+def record_methods(
+    results: dict[str, Sequence[TrialResult]],
+    trials: Sequence[Trial],
+    log: list[dict[str, Any]] | None = None,
+    ids: Sequence[int] | None = None,
+    **columns: Any,
+) -> list[dict[str, Any]]:
+    """:func:`run_methods`' rows and ``log`` records from outcomes already simulated:
+    ``results[name][i]`` is method ``name`` on ``trials[i]``, for studies that reuse a
+    method's outcomes on several subsets of their trials."""
     if ids is not None and len(ids) != len(trials):
         raise ValueError(f"ids: {len(ids)} numbers for {len(trials)} trials")
     numbers = range(len(trials)) if ids is None else [int(i) for i in ids]
-    label = " ".join(f"{k}={v}" for k, v in columns.items())
     rows = []
-    for name, s in strategies.items():
-        results = simulate(trials, s, cfg, f"{name} {label}".strip())
-        rows.append(success_summary(name, results, **columns))
+    for name, outcome in results.items():
+        rows.append(success_summary(name, outcome, **columns))
         if log is not None:
             log += [
                 {**columns, "method": name, "trial": i, "seed": t.seed, "caught": int(r.success)}
-                for i, t, r in zip(numbers, trials, results, strict=True)
+                for i, t, r in zip(numbers, trials, outcome, strict=True)
             ]
     return rows
 
