@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -147,7 +147,7 @@ def run_methods(
 
 
 def record_methods(
-    results: dict[str, Sequence[TrialResult]],
+    results: Mapping[str, Sequence[TrialResult]],
     trials: Sequence[Trial],
     log: list[dict[str, Any]] | None = None,
     ids: Sequence[int] | None = None,
