@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import gzip
 import io
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -187,14 +188,14 @@ def readme(files: Sequence[tuple[str, Path, Records]], example: Example | None) 
             "def caught(match):",
             '    """Trial number -> caught, for the records matching every column in match."""',
             "    return {",
-            '        r["trial"]: r["caught"] == "1"',
-            "        for r in rows",
-            "        if all(r[k] == v for k, v in match.items())",
+            '        r["trial"]: r["caught"] == "1" for r in rows if all(r[k] == v for k, v in '
+            "match.items())",
             "    }",
             "",
             "",
-            f"first = caught({example.first!r})",
-            f"second = caught({example.second!r})",
+            # JSON's quoting is the code style's, so the page's snippet stays formatted
+            f"first = caught({json.dumps(example.first)})",
+            f"second = caught({json.dumps(example.second)})",
             "assert first.keys() == second.keys()  # the same throws",
             "b = sum(first[t] and not second[t] for t in first)  # only the first caught",
             "c = sum(second[t] and not first[t] for t in first)  # only the second caught",
