@@ -4,6 +4,8 @@
     python benchmarks/echo_servers.py zenoh-polled tcp/127.0.0.1:PORT
     python benchmarks/echo_servers.py http 127.0.0.1:PORT
     python benchmarks/echo_servers.py zmq 127.0.0.1:PORT
+    python benchmarks/echo_servers.py zmq-wait 127.0.0.1:PORT SECONDS
+    python benchmarks/echo_servers.py zmq-step 127.0.0.1:PORT
 
 ``zenoh``: a queryable on ``bench/echo/plain`` whose callback replies with the query's
 payload, the plain way. ``zenoh-polled`` (on ``bench/echo/polled``): the scene server's way,
@@ -12,6 +14,12 @@ query and blocking in the channel otherwise.
 ``http``: an ``async`` FastAPI route returning the request body.
 ``zmq``: a pyzmq REP socket that decodes each CBOR request and answers CoppeliaSim's
 ``{"ret": []}`` in CBOR (what ``sim.step`` returns), blocking in ``recv`` between requests.
+``zmq-wait``: the same echo, holding each reply back for ``SECONDS`` of busy-waiting (no
+work, nothing touched): the wire's cost when a reply takes as long as a step.
+``zmq-step``: the same echo running the in-process ``step {n: 1}`` of ``catch_6dof``
+(camera off) before each reply, and polling the socket without sleeping for 2 ms after it
+as ``catchsim-server`` does: the simplest ZMQ server of the step, with no event loop, no
+other transport and no adapter.
 """
 
 from __future__ import annotations
@@ -72,16 +80,46 @@ def serve_http(address: str) -> None:
     server.run()
 
 
-def serve_zmq(address: str) -> None:
+def serve_zmq(address: str, wait: float = 0.0, step: bool = False) -> None:
     import cbor2
     import zmq
+
+    run = None
+    if step:
+        from catchsim_server.dispatch import run_json
+        from catchsim_server.registry import CallMeta, prepare
+        from catchsim_server.scene import load_scene
+        from catchsim_server.service import Service
+
+        scene = load_scene("catch_6dof")
+        camera = scene.camera.model_copy(update={"enabled": False})
+        service = Service(scene.model_copy(update={"camera": camera}))
+        service.state = "running"
+
+        def run() -> None:
+            run_json(service, prepare("step", b'{"n":1}', CallMeta(), None))
 
     sock = zmq.Context.instance().socket(zmq.REP)
     sock.bind(f"tcp://{address}")
     print("echo ready", flush=True)
+    busy_until = 0.0
     while True:
-        cbor2.loads(sock.recv())
+        raw = None
+        while raw is None and time.monotonic() < busy_until:
+            try:
+                raw = sock.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                pass
+        cbor2.loads(sock.recv() if raw is None else raw)
+        if wait:
+            until = time.perf_counter() + wait
+            while time.perf_counter() < until:
+                pass
+        if run is not None:
+            run()
         sock.send(cbor2.dumps({"ret": []}))
+        if run is not None:
+            busy_until = time.monotonic() + 2e-3
 
 
 if __name__ == "__main__":
@@ -90,5 +128,9 @@ if __name__ == "__main__":
         serve_http(where)
     elif kind == "zmq":
         serve_zmq(where)
+    elif kind == "zmq-wait":
+        serve_zmq(where, wait=float(sys.argv[3]))
+    elif kind == "zmq-step":
+        serve_zmq(where, step=True)
     else:
         serve_zenoh(where, polled=kind == "zenoh-polled")

@@ -20,7 +20,11 @@ Measured side by side in one run, medians over ``--steps`` calls of ``step {n: 1
   replying from its callback (the plain way), one served the server's way (a channel
   pulled by one thread that busy-polls after each query), and an async FastAPI route;
 * ZMQ: ``sim.step()`` from the unmodified CoppeliaSim client (``RemoteAPIClient``) to the
-  same server, against a raw pyzmq REQ/REP round trip of the same CBOR request and reply.
+  same server, against a raw pyzmq REQ/REP round trip of the same CBOR request and reply;
+  for context, the same echo holding its reply back for one in-process step's time
+  (busy-waiting, so the wire is measured with a step's pause in it), and the simplest ZMQ
+  server of the step (a pyzmq REP loop running the in-process step, busy-polling like the
+  server; no event loop, no other transport, no adapter).
 
 Targets: zenoh step <= 1.3 x (raw zenoh queryable echo + in-process step), with the same
 ratio against the polled echo printed as a tighter floor; HTTP step <= 1.3 x (FastAPI echo
@@ -76,9 +80,9 @@ def timed(fn, n: int, warmup: int = 200, gap: float = 0.0) -> list[float]:
     return out
 
 
-def start_echo(kind: str, where: str) -> subprocess.Popen[str]:
+def start_echo(kind: str, where: str, *extra: str) -> subprocess.Popen[str]:
     proc = subprocess.Popen(
-        [sys.executable, str(HERE / "echo_servers.py"), kind, where],
+        [sys.executable, str(HERE / "echo_servers.py"), kind, where, *extra],
         stdout=subprocess.PIPE,
         text=True,
     )
@@ -118,8 +122,11 @@ def main() -> None:
     zecho = start_echo("zenoh", f"tcp/127.0.0.1:{zport}")
     pecho = start_echo("zenoh-polled", f"tcp/127.0.0.1:{pport}")
     hecho = start_echo("http", f"127.0.0.1:{hport}")
-    qport = free_port()
+    qport, wport, bport = free_port(), free_port(), free_port()
     qecho = start_echo("zmq", f"127.0.0.1:{qport}")
+    step_time = statistics.median(timed(local_once, 500))
+    wecho = start_echo("zmq-wait", f"127.0.0.1:{wport}", f"{step_time:.9f}")
+    bare = start_echo("zmq-step", f"127.0.0.1:{bport}")
     # the ZMQ client has a lease of its own: a short one lapses between the rounds' blocks
     srv = EmbeddedServer(
         "catch_6dof", extra_args=["--camera", "off", "--lease-timeout", "0.005"]
@@ -173,13 +180,19 @@ def main() -> None:
         def hecho_once() -> bytes:
             return echo_http.post("/echo", content=payload).content
 
-        zmq_echo = zmq.Context.instance().socket(zmq.REQ)
-        zmq_echo.connect(f"tcp://127.0.0.1:{qport}")
         step_request = {"func": "sim.step", "args": [True], "uuid": "bench", "argsL": 1}
+        zmq_sockets = []
 
-        def qecho_once() -> object:
-            zmq_echo.send(cbor2.dumps(step_request))
-            return cbor2.loads(zmq_echo.recv())
+        def zmq_round_trip(port: int) -> Callable[[], object]:
+            sock = zmq.Context.instance().socket(zmq.REQ)
+            sock.connect(f"tcp://127.0.0.1:{port}")
+            zmq_sockets.append(sock)
+
+            def once() -> object:
+                sock.send(cbor2.dumps(step_request))
+                return cbor2.loads(sock.recv())
+
+            return once
 
         coppelia = RemoteAPIClient("127.0.0.1", srv.zmq_port)
         sim = coppelia.require("sim")
@@ -195,7 +208,9 @@ def main() -> None:
                 "hecho": hecho_once,
                 "zstep": lambda: z.call("step", {"n": 1}),
                 "hstep": lambda: h.post("/v1/step", content=raw_step).content,
-                "qecho": qecho_once,
+                "qecho": zmq_round_trip(qport),
+                "qwait": zmq_round_trip(wport),
+                "qbare": zmq_round_trip(bport),
                 "qstep": sim.step,
             },
             idle=True,
@@ -219,7 +234,7 @@ def main() -> None:
             },
             idle=False,
         )
-        for closable in (z, h, zg, zmq_echo):
+        for closable in (z, h, zg, *zmq_sockets):
             closable.close()
         del sim, coppelia
         srv.stop()
@@ -245,7 +260,8 @@ def main() -> None:
         zecho.terminate()
         pecho.terminate()
         hecho.terminate()
-        qecho.terminate()
+        for echo in (qecho, wecho, bare):
+            echo.terminate()
         srv.stop()
         guarded.stop()
         lazy.stop()
@@ -270,6 +286,12 @@ def main() -> None:
         ("raw pyzmq REQ/REP CBOR echo (sim.step's messages)", f"{med['qecho']:.0f} us", "floor"),
         ("zenoh step round trip", f"{med['zstep']:.0f} us", ""),
         ("HTTP step round trip", f"{med['hstep']:.0f} us", ""),
+        (
+            f"  same echo, reply held {step_time * 1e6:.0f} us (busy-waiting)",
+            f"{med['qwait']:.0f} us",
+            "context",
+        ),
+        ("  pyzmq REP loop running the in-process step", f"{med['qbare']:.0f} us", "context"),
         ("ZMQ sim.step() round trip (CoppeliaSim client)", f"{med['qstep']:.0f} us", ""),
         ("  zenoh step, server with --busy-poll 0", f"{med['zstep0']:.0f} us", "context"),
         ("  HTTP step, server with --busy-poll 0", f"{med['hstep0']:.0f} us", "context"),
@@ -289,6 +311,17 @@ def main() -> None:
             "context",
         ),
         ("ZMQ sim.step() / (ZMQ echo + in-process)", f"{q_ratio:.2f} x", "<= 1.3 x"),
+        (
+            "  held echo / (ZMQ echo + in-process)",
+            f"{med['qwait'] / (med['qecho'] + med['local']):.2f} x",
+            "context",
+        ),
+        (
+            "  REP step loop / (ZMQ echo + in-process)",
+            f"{med['qbare'] / (med['qecho'] + med['local']):.2f} x",
+            "context",
+        ),
+        ("  ZMQ sim.step() / REP step loop", f"{med['qstep'] / med['qbare']:.2f} x", "context"),
         (
             "catch_6dof over zenoh, 100 Hz, no camera",
             f"{statistics.median(realtime):.1f} x real time (windows: {windows})",
