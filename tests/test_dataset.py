@@ -12,12 +12,15 @@ from catchsim_client import dataset
 from catchsim_client.dataset import (
     NOISE_STREAM,
     VELOCITY_WINDOW,
+    DepthCamera,
     ThrowDataset,
     anticipation_arrays,
     generate,
 )
+from catchsim_server.scene import load_scene
 from catchsim_server.thrower import ThrowDistribution, throw_from_seed
 from catchsim_server.tracker.ideal import causal_slope
+from catchsim_server.tracker.noise import camera_rotation, depth_sigma
 
 
 @pytest.fixture(scope="module")
@@ -170,3 +173,31 @@ def test_the_settings_differ_only_in_the_noise_and_an_unknown_one_is_refused(ds)
     assert not np.array_equal(old.phase_a[0, :10], ds.phase_a[0, :10])
     with pytest.raises(ValueError, match="sensor"):
         generate(1, seed=0, progress=False, noise="camera")  # type: ignore[arg-type]
+
+
+def test_a_depth_camera_gives_its_noise_model_with_the_sensor_velocity_fit(ds):
+    """The error in the camera's frame, divided by the depth model's sigma at each true
+    point, has unit spread on every axis (the SNR data's does not: under 1 mm across the
+    optical axis where the camera has 2 cm); the same throws, the fitted velocities."""
+    camera = DepthCamera.from_scene(load_scene("catch_6dof").camera)
+    cam = generate(40, seed=3, progress=False, camera=camera)
+    assert cam.noise["mode"] == "depth" and cam.noise["camera"] == camera.as_dict()
+    assert cam.noise["velocity"] == "fit" and np.isnan(cam.snr_db).all()
+    np.testing.assert_array_equal(cam.release, ds.release)
+    rot = camera_rotation(camera.position, camera.target)
+
+    def normalised(d: ThrowDataset) -> np.ndarray:
+        seen = ~np.isnan(d.phase_a[..., 0])
+        truth, measured = d.phase_a_truth[seen][:, :3], d.phase_a[seen][:, :3]
+        depth = np.abs((truth - np.asarray(camera.position)) @ rot[:, 2])
+        axial, lateral = depth_sigma(depth, camera.sigma0, camera.k, camera.lateral_k)
+        return ((measured - truth) @ rot) / np.stack([lateral, lateral, axial], axis=-1)
+
+    np.testing.assert_allclose(np.std(normalised(cam), axis=0), 1.0, atol=0.05)
+    assert np.std(normalised(ds), axis=0)[2] < 0.1
+    w, dt = VELOCITY_WINDOW, 1.0 / cam.rate_hz
+    n = cam.phase_a_len[0]
+    fit = causal_slope(cam.phase_a[0, :n, :3], dt, w)
+    np.testing.assert_allclose(cam.phase_a[0, w - 1 : n, 3:], fit[w - 1 :], atol=1e-9)
+    with pytest.raises(ValueError, match="line-fit"):
+        generate(1, seed=0, progress=False, noise="dissertation", camera=camera)

@@ -18,6 +18,11 @@ from:
 * ``"dissertation"``: each series' mean square (MATLAB's ``'measured'``) and the true
   velocity plus noise, the dissertation's data; the same seed gives the same arrays as
   before the setting existed.
+
+Given a :class:`DepthCamera`, ``generate`` replaces the SNR's AWGN with that camera's
+depth-dependent noise at its pose (the server's ``camera.noise`` model ``depth``), with the
+``"sensor"`` setting's line-fit velocities: training data as a particular camera sees the
+throws.
 """
 
 from __future__ import annotations
@@ -36,8 +41,14 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from catchsim_server.thrower import ThrowDistribution, throw_from_seed, throw_seed
+from catchsim_server.tracker.config import CameraConfig
 from catchsim_server.tracker.ideal import VelocityMode, ideal_track
-from catchsim_server.tracker.noise import NoisePower
+from catchsim_server.tracker.noise import (
+    KINECT_K,
+    KINECT_LATERAL_K,
+    KINECT_SIGMA0,
+    NoisePower,
+)
 
 NoiseSetting = Literal["sensor", "dissertation"]
 """The tracker noise of a dataset: what a sensor would give, or what the dissertation used."""
@@ -158,6 +169,43 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@dataclass(frozen=True)
+class DepthCamera:
+    """A depth camera's pose and noise constants (the server's ``camera.noise`` ``depth``).
+
+    Attributes
+    ----------
+    position, target : tuple of 3 float, m, world frame
+    sigma0 : float, m
+    k : float, 1/m
+        Axial sigma ``sigma0 + k d^2`` at depth ``d``.
+    lateral_k : float, m/m
+        Lateral sigma ``lateral_k d``.
+    """
+
+    position: tuple[float, float, float]
+    target: tuple[float, float, float]
+    sigma0: float = KINECT_SIGMA0
+    k: float = KINECT_K
+    lateral_k: float = KINECT_LATERAL_K
+
+    @classmethod
+    def from_scene(cls, camera: CameraConfig) -> DepthCamera:
+        """The camera of a scene (its pose and ``noise`` constants, whatever its model)."""
+        (px, py, pz), (tx, ty, tz), noise = camera.position, camera.target, camera.noise
+        return cls((px, py, pz), (tx, ty, tz), noise.sigma0, noise.k, noise.lateral_k)
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-able fields, for manifests and cache keys."""
+        return {
+            "position": list(self.position),
+            "target": list(self.target),
+            "sigma0": self.sigma0,
+            "k": self.k,
+            "lateral_k": self.lateral_k,
+        }
+
+
 def _padded(rows: list[np.ndarray], width: int) -> np.ndarray:
     out = np.full((len(rows), width, *rows[0].shape[1:]), np.nan)
     for i, row in enumerate(rows):
@@ -204,6 +252,7 @@ def generate(
     rate_hz: float = 100.0,
     progress: bool = True,
     noise: NoiseSetting = "sensor",
+    camera: DepthCamera | None = None,
 ) -> ThrowDataset:
     """Sample ``n_throws`` throws and track them with the ideal tracker (AWGN at an SNR).
 
@@ -221,13 +270,20 @@ def generate(
         Show a tqdm bar on stderr.
     noise : {"sensor", "dissertation"}
         See the module's docstring; recorded in the dataset's ``noise`` dict.
+    camera : DepthCamera, optional
+        Its depth noise instead of the SNR's (``snr_db`` is then unused and ``snr_db`` of the
+        dataset NaN); needs ``noise="sensor"``, whose velocity fit it keeps.
     """
     dist = dist or ThrowDistribution()
     low, high = _snr_bounds(snr_db)
     power, velocity = noise_rules(noise)
+    if camera is not None and velocity != "fit":
+        raise ValueError(f"camera noise needs the line-fit velocities of 'sensor', not {noise!r}")
     # the rest samples give the first phase-A sample a full window, as the server's fit has
     rest = VELOCITY_WINDOW - 1 if velocity == "fit" else 0
-    record: dict[str, object] = {"setting": noise, "power": power, "velocity": velocity}
+    record: dict[str, object] = {"setting": noise, "velocity": velocity}
+    if camera is None:
+        record["power"] = power
     if velocity == "fit":
         record |= {"window": VELOCITY_WINDOW, "rest_samples": rest}
     phase_a, phase_a_truth, phase_a_t, flight, flight_v, flight_truth, flight_t = (
@@ -239,17 +295,34 @@ def generate(
         throw = throw_from_seed(s, dist)
         rng = np.random.default_rng(np.random.SeedSequence((s, NOISE_STREAM)))
         snr = float(rng.uniform(low, high))
-        samples = ideal_track(
-            throw,
-            rng,
-            rate_hz=rate_hz,
-            mode="snr",
-            snr_db=snr,
-            power=power,
-            velocity=velocity,
-            window=VELOCITY_WINDOW,
-            rest_samples=rest,
-        )
+        if camera is None:
+            samples = ideal_track(
+                throw,
+                rng,
+                rate_hz=rate_hz,
+                mode="snr",
+                snr_db=snr,
+                power=power,
+                velocity=velocity,
+                window=VELOCITY_WINDOW,
+                rest_samples=rest,
+            )
+        else:
+            snr = float("nan")
+            samples = ideal_track(
+                throw,
+                rng,
+                rate_hz=rate_hz,
+                mode="depth",
+                camera_position=camera.position,
+                camera_target=camera.target,
+                sigma0=camera.sigma0,
+                k=camera.k,
+                lateral_k=camera.lateral_k,
+                velocity=velocity,
+                window=VELOCITY_WINDOW,
+                rest_samples=rest,
+            )
         hand, ball = samples.hand_valid, samples.ball_valid
         phase_a.append(np.hstack([samples.hand[hand], samples.hand_velocity[hand]]))
         phase_a_truth.append(np.hstack([samples.ball_true[hand], samples.ball_velocity_true[hand]]))
@@ -286,7 +359,11 @@ def generate(
         seed=int(seed),
         rate_hz=float(rate_hz),
         distribution=dist,
-        noise={"mode": "snr", "snr_db": [float(low), float(high)], **record},
+        noise=(
+            {"mode": "snr", "snr_db": [float(low), float(high)], **record}
+            if camera is None
+            else {"mode": "depth", "camera": camera.as_dict(), **record}
+        ),
     )
 
 

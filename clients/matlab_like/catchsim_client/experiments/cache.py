@@ -10,7 +10,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from catchsim_client.dataset import NoiseSetting, ThrowDataset, anticipation_arrays, generate
+from catchsim_client.dataset import (
+    DepthCamera,
+    NoiseSetting,
+    ThrowDataset,
+    anticipation_arrays,
+    generate,
+)
 from catchsim_client.predictors.fnn import NumpyFNN
 from catchsim_client.predictors.model_io import load_model, save_model
 from catchsim_client.predictors.selection import DEFAULT, check_protocol
@@ -59,9 +65,10 @@ def cached_dataset(
     snr_db: float | tuple[float, float],
     rate_hz: float = 100.0,
     noise: NoiseSetting = "sensor",
+    camera: DepthCamera | None = None,
 ) -> ThrowDataset:
     """:func:`~catchsim_client.dataset.generate`, stored under ``cache/datasets/<hash>``."""
-    params = {
+    params: dict[str, object] = {
         "n": n,
         "seed": seed,
         "dist": dist.model_dump(mode="json"),
@@ -69,10 +76,12 @@ def cached_dataset(
         "rate_hz": rate_hz,
         "noise": noise,
     }
+    if camera is not None:  # absent otherwise, so the SNR datasets keep their keys
+        params["camera"] = camera.as_dict()
     folder = Path(cache) / "datasets" / _key(params)
     if (folder / "manifest.json").is_file():
         return ThrowDataset.load(folder)
-    ds = generate(n, seed, dist, snr_db, rate_hz, progress=True, noise=noise)
+    ds = generate(n, seed, dist, snr_db, rate_hz, progress=True, noise=noise, camera=camera)
     ds.save(folder)
     return ds
 

@@ -37,7 +37,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from catchsim_client.dataset import noise_rules
+from catchsim_client.dataset import DepthCamera, noise_rules
 from catchsim_client.experiments.cache import cached_dataset, cached_training
 from catchsim_client.experiments.catch6_trial import Catch6Log, Catch6Trial, Catch6Worker
 from catchsim_client.experiments.figures import legend_outside, save_figure, trial_counts
@@ -82,6 +82,9 @@ CEILINGS = ("oracle_from_L", "oracle_from_m")
 in-flight fit (m flight samples) first predicts; what perfect predictors would catch with
 the real ones' timing."""
 PERCEPTIONS = ("camera", "ideal")
+TRAIN_NOISES = ("snr", "camera")
+"""The network's training noise: the SNR of ``--noise``, or the scene camera's depth model."""
+DEFAULT_TRAIN_NOISE = "snr"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -113,6 +116,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--record", metavar="FILE.rrd", help="record every throw for rerun (one server)"
+    )
+    parser.add_argument(
+        "--train-noise",
+        choices=TRAIN_NOISES,
+        default=DEFAULT_TRAIN_NOISE,
+        help="the network's training data: the ideal tracker's SNR noise (--noise) or the "
+        f"scene camera's depth noise at its pose (default {DEFAULT_TRAIN_NOISE})",
     )
     add_shard_arguments(parser)
     parser.set_defaults(switch_k=None)
@@ -153,19 +163,26 @@ def study_config(args: argparse.Namespace, scene: Scene) -> StudyConfig:
 
 
 def train_model(
-    cfg: StudyConfig, cache: Path, dist: ThrowDistribution, ray: str | None = None
+    cfg: StudyConfig,
+    cache: Path,
+    dist: ThrowDistribution,
+    ray: str | None = None,
+    camera: DepthCamera | None = None,
 ) -> tuple[Training, ThrowDataset]:
     """The two-network FNN on this thrower at the camera rate, line-fit velocities (cached;
     trained on the Ray cluster at ``ray`` if given), and the cross-validation set it was
     trained on (the fused prior's held-out residuals come from it). The ``"sensor"``
     datasets have these velocities already; the ``"dissertation"`` ones get them from
-    :func:`~catchsim_client.experiments.fit_velocity.with_fit_velocities`."""
+    :func:`~catchsim_client.experiments.fit_velocity.with_fit_velocities`. With ``camera``
+    the data carry that camera's depth noise instead of the SNR's."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
 
     s = cfg.seeds
     snr, rate, noise = cfg.train_snr_db, cfg.rate_hz, cfg.noise
-    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, snr, rate, noise)
-    test = cached_dataset(cache, cfg.n_test, s["test"], dist, snr, rate, noise)
+    if camera is not None and noise_rules(noise)[1] != "fit":
+        raise SystemExit(f"--train-noise camera: needs --noise sensor, not {noise}")
+    cv = cached_dataset(cache, cfg.n_cv, s["cv"], dist, snr, rate, noise, camera)
+    test = cached_dataset(cache, cfg.n_test, s["test"], dist, snr, rate, noise, camera)
     print(f"two-network FNN for {SCENE} at {cfg.rate_hz:g} Hz, L = {cfg.L} (cache {cache})")
     cv_fit = with_fit_velocities(cv)
     t = cached_training(
@@ -496,7 +513,8 @@ def run(args: argparse.Namespace) -> int:
             f"--methods: unknown {unknown or 'empty list'}; choose from {METHODS + CEILINGS}"
         )
     write_config(cfg, scene.throws, f"scenes/{SCENE}.yaml", out)
-    training, cv = train_model(cfg, cache, scene.throws, args.ray)
+    camera = DepthCamera.from_scene(scene.camera) if args.train_noise == "camera" else None
+    training, cv = train_model(cfg, cache, scene.throws, args.ray, camera)
     errors = {"best_layout": training.best_layout, **training.test_errors}
     seeds = trial_seeds(cfg.seed, n, args.validation)
 
@@ -552,6 +570,7 @@ def run(args: argparse.Namespace) -> int:
         "seeds": [seeds[0], seeds[-1]],
         "validation": args.validation,
         "switch_k": cfg.switch_k,
+        "train_noise": args.train_noise,
         "connect": args.connect,
         "cpu": cpu,
         "camera_rate_hz": cfg.rate_hz,
