@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -229,7 +230,12 @@ def test_the_quick_study_runs_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "out"
     methods = ("classical", "oracle", "oracle_from_m")
     argv = ["experiment", "catch6", "--quick", "--trials", "2", "--methods", ",".join(methods)]
+    argv += ["--train-noise", "camera"]
     assert main([*argv, "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
+    assert json.loads((out / "summary.json").read_text())["train_noise"] == "camera"
+    manifests = (tmp_path / "cache" / "datasets").glob("*/manifest.json")
+    modes = {json.loads(m.read_text())["noise"]["mode"] for m in manifests}
+    assert modes == {"depth"}
     with (out / "trials.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert {(r["perception"], r["method"]) for r in rows} == {
@@ -249,6 +255,15 @@ def test_the_quick_study_runs_end_to_end(tmp_path: Path) -> None:
     for row in table:
         assert float(row["ci95_low"]) <= float(row["success"]) <= float(row["ci95_high"])
         assert 0 <= int(row["reachable_caught"]) <= int(row["reachable_n"]) <= 2
+
+
+def test_camera_training_noise_needs_the_sensor_setting(tmp_path: Path) -> None:
+    from catchsim_client.cli import main
+
+    argv = ["experiment", "catch6", "--quick", "--train-noise", "camera", "--noise"]
+    with pytest.raises(SystemExit, match="needs --noise sensor"):
+        main([*argv, "dissertation", "--out", str(tmp_path), "--cache", str(tmp_path)])
+    assert not (tmp_path / "datasets").exists()
 
 
 def test_validation_throws_never_overlap_the_study_throws() -> None:
