@@ -266,6 +266,21 @@ def test_camera_training_noise_needs_the_sensor_setting(tmp_path: Path) -> None:
     assert not (tmp_path / "datasets").exists()
 
 
+def test_the_network_window_is_an_option_and_must_be_positive() -> None:
+    from catchsim_client.cli import build_parser
+    from catchsim_client.experiments.catch6 import L_CAMERA, study_config
+    from catchsim_server.scene import load_scene
+
+    def config(*flags: str) -> int:
+        argv = ["experiment", "catch6", *flags]
+        return study_config(build_parser(argv).parse_args(argv), scene).L
+
+    scene = load_scene("catch_6dof")
+    assert config() == L_CAMERA and config("--phase-a-samples", "6") == 6
+    with pytest.raises(SystemExit, match="at least 1"):
+        config("--phase-a-samples", "0")
+
+
 def test_validation_throws_never_overlap_the_study_throws() -> None:
     from catchsim_client.experiments.catch6 import trial_seeds
 

@@ -118,6 +118,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--record", metavar="FILE.rrd", help="record every throw for rerun (one server)"
     )
     parser.add_argument(
+        "--phase-a-samples",
+        type=int,
+        default=L_CAMERA,
+        metavar="L",
+        help=f"phase-A samples the network takes (default {L_CAMERA}, at the camera's rate)",
+    )
+    parser.add_argument(
         "--train-noise",
         choices=TRAIN_NOISES,
         default=DEFAULT_TRAIN_NOISE,
@@ -159,7 +166,9 @@ def study_config(args: argparse.Namespace, scene: Scene) -> StudyConfig:
     """The shared study configuration at this scene's camera rate and window."""
     switch_k = SWITCH_K_CAMERA if args.switch_k is None else args.switch_k
     cfg = config_from_args(argparse.Namespace(**{**vars(args), "switch_k": switch_k}))
-    return replace(cfg, rate_hz=float(scene.camera.rate_hz), L=L_CAMERA)
+    if args.phase_a_samples < 1:
+        raise SystemExit(f"--phase-a-samples: at least 1, got {args.phase_a_samples}")
+    return replace(cfg, rate_hz=float(scene.camera.rate_hz), L=args.phase_a_samples)
 
 
 def train_model(
