@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -163,6 +164,30 @@ def test_strategy_prior_sits_mid_release_interval_and_improves() -> None:
     err_prior = np.linalg.norm(prior.parabola().position(0.9) - truth_at.position(0.9))
     err_post = np.linalg.norm(post.parabola().position(0.9) - truth_at.position(0.9))
     assert err_post < err_prior
+
+
+def test_without_a_prior_the_flight_samples_alone_decide_from_the_given_count() -> None:
+    """Too few phase-A samples for the network (start_on = 20, 10 seen): no estimate until
+    ``without_prior_after`` flight samples, then the known-gravity fit of those samples,
+    whatever the phase-A states say; without the option, never an estimate."""
+    noise = FixedNoise(tuple(SIGMA))
+    fused = FusedStrategy(_mean_release, np.diag(PRIOR_SD**2), noise, without_prior_after=5)
+    assert fused(0, _observations(10, 4)[0]) is None
+    obs, release = _observations(10, 30)
+    estimate = fused.posterior(obs)
+    assert estimate is not None and estimate.t == obs.flight_t[0]
+    truth = Parabola.from_release(release[:3], release[3:], 0.503)
+    np.testing.assert_allclose(estimate.mean[:3], truth.position(obs.flight_t[0]), atol=0.02)
+    np.testing.assert_allclose(estimate.mean[3:], truth.velocity(obs.flight_t[0]), atol=0.3)
+    # the same samples with other phase-A states: the same estimate (the prior is diffuse)
+    shifted = dataclasses.replace(obs, phase_a=obs.phase_a + 1.0)
+    other = fused.posterior(shifted)
+    assert other is not None
+    np.testing.assert_allclose(other.mean, estimate.mean, rtol=1e-9, atol=1e-9)
+    plain = FusedStrategy(_mean_release, np.diag(PRIOR_SD**2), noise)
+    assert plain(0, obs) is None
+    with pytest.raises(ValueError, match="without_prior_after"):
+        FusedStrategy(_mean_release, np.eye(6), noise, without_prior_after=1)
 
 
 def test_gate_inflates_only_a_prior_the_samples_reject() -> None:

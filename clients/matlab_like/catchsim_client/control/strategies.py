@@ -36,6 +36,13 @@ from the first L phase-A samples ``[x, y, z, vx, vy, vz]``."""
 MIN_FIT_SAMPLES = 3
 """The classical fit has three unknowns per axis for z (a parabola)."""
 
+DIFFUSE_SD = 1e3
+"""m and m/s: the prior of a fused estimate that has none, so wide that the flight samples
+alone decide."""
+FIRST_PASS_SD = 0.01
+"""m: measurement sigma of the first pass of a fused estimate without a prior, which only
+places the flight for the noise model's second pass."""
+
 
 @dataclass(frozen=True)
 class Observations:
@@ -229,6 +236,11 @@ class FusedStrategy:
     gate_probability : float
         The gate's chi-square quantile.
     g : float, m/s^2
+    without_prior_after : int or None
+        A throw whose phase A gave fewer than ``start_on`` samples (hand out of view, a
+        short phase A) has no prior: from this many flight samples on the filter then runs
+        from a diffuse one (:data:`DIFFUSE_SD`), the flight samples alone. None: no
+        estimate without a prior.
     """
 
     def __init__(
@@ -240,12 +252,18 @@ class FusedStrategy:
         gate_samples: int | None = None,
         gate_probability: float = 0.99,
         g: float = G,
+        without_prior_after: int | None = None,
     ) -> None:
         cov = np.asarray(prior_cov, dtype=float)
         if cov.shape != (6, 6):
             raise ValueError(f"prior_cov must have shape (6, 6), got {cov.shape}")
         if gate_samples is not None and gate_samples < 1:
             raise ValueError(f"gate_samples must be >= 1 or None, got {gate_samples}")
+        if without_prior_after is not None and without_prior_after < 2:
+            raise ValueError(
+                f"without_prior_after must be >= 2 (a state needs 2 samples) or None, "
+                f"got {without_prior_after}"
+            )
         self.release_predictor = release_predictor
         self.prior_cov = cov
         self.noise = noise
@@ -253,6 +271,7 @@ class FusedStrategy:
         self.gate_samples = gate_samples
         self.gate_probability = gate_probability
         self.g = g
+        self.without_prior_after = without_prior_after
 
     def prior(self, obs: Observations) -> Gaussian | None:
         """The release-state prior of ``obs`` (None before ``start_on`` phase-A samples).
@@ -272,7 +291,15 @@ class FusedStrategy:
     def posterior(self, obs: Observations) -> Gaussian | None:
         """The state estimate of ``obs``: the prior, updated by every flight sample."""
         prior = self.prior(obs)
-        if prior is None or not len(obs.flight_t):
+        if prior is None:
+            n, after = len(obs.flight_t), self.without_prior_after
+            if after is None or n < after:
+                return None
+            t, z = obs.flight_t, obs.flight
+            diffuse = Gaussian(float(t[0]), np.zeros(6), DIFFUSE_SD**2 * np.eye(6))
+            rough = fused_posterior(diffuse, t, z, np.full(3, FIRST_PASS_SD), self.g)
+            return fused_posterior(diffuse, t, z, self.noise(rough, t, z), self.g)
+        if not len(obs.flight_t):
             return prior
         R = self.noise(prior, obs.flight_t, obs.flight)
         if self.gate_samples is not None:

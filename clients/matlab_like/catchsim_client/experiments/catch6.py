@@ -242,7 +242,12 @@ def strategies(
         "classical": ClassicalStrategy(cfg.classical_m),
         "anticipation": AnticipationStrategy(release, cfg.switch_k, start_on=cfg.L),
         "fused": FusedStrategy(
-            release, prior_cov, noise, start_on=cfg.L, gate_samples=GATE_SAMPLES
+            release,
+            prior_cov,
+            noise,
+            start_on=cfg.L,
+            gate_samples=GATE_SAMPLES,
+            without_prior_after=cfg.classical_m,
         ),
         "oracle": OraclePredictor(),
         "oracle_from_L": DelayedOracle(cfg.L, cfg.switch_k),
