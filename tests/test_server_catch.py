@@ -28,8 +28,8 @@ def test_quick_server_catch_is_deterministic_and_the_oracle_catches(tmp_path: Pa
     with (a / "trials.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     methods = {r["method"] for r in rows}
-    assert methods == {"classical", "anticipation", "anticipation_fit", "oracle"}
-    assert len(rows) == 16
+    assert methods == {"classical", "anticipation", "anticipation_fit", "fused", "oracle"}
+    assert len(rows) == 20
     oracle_inside = [r for r in rows if r["method"] == "oracle" and r["inside_aim"] == "1"]
     assert any(r["caught"] == "1" for r in oracle_inside)
     assert (a / "trial_path.png").stat().st_size > 0

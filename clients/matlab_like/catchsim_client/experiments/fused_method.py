@@ -144,23 +144,40 @@ def fused_strategy(
     snr_db: float | None = None,
     gate: bool = True,
 ) -> FusedStrategy:
-    """The fused method of a study at the trials' SNR ``snr_db`` (``cfg.catch_snr_db`` by
-    default): ``training``'s network; its held-out covariance inside the training SNR range,
-    else :func:`calibration_covariance`; the ideal tracker's noise at that SNR, by the
-    power rule of ``cfg.noise``.
+    """The fused method of a 3R study: :func:`fused_from` on the study's cross-validation
+    set and thrower."""
+    return fused_from(training, data.cv, data.dist, cfg, cache, snr_db, gate)
+
+
+def fused_from(
+    training: Training,
+    cv: ThrowDataset,
+    dist: ThrowDistribution,
+    cfg: StudyConfig,
+    cache: Path,
+    snr_db: float | None = None,
+    gate: bool = True,
+    without_prior_after: int | None = None,
+) -> FusedStrategy:
+    """The fused method at the trials' SNR ``snr_db`` (``cfg.catch_snr_db`` by default):
+    ``training``'s network (trained on ``cv``, throws of ``dist``); its held-out covariance
+    inside the training SNR range, else :func:`calibration_covariance`; the ideal tracker's
+    noise at that SNR, by the power rule of ``cfg.noise``; ``without_prior_after`` as
+    :class:`~catchsim_client.control.strategies.FusedStrategy` takes it.
     """
     snr = cfg.catch_snr_db if snr_db is None else snr_db
     low, high = cfg.train_snr_db
     if low <= snr <= high:
-        cov, _ = prior_covariance(training, data.cv, cfg)
+        cov, _ = prior_covariance(training, cv, cfg)
     else:
-        cov = calibration_covariance(training, cfg, snr, cache, data.dist)
+        cov = calibration_covariance(training, cfg, snr, cache, dist)
     return FusedStrategy(
         FNNRelease(training.model),
         cov,
         SnrNoise(snr, cfg.rate_hz, power=noise_rules(cfg.noise)[0]),
         start_on=cfg.L,
         gate_samples=GATE_SAMPLES if gate else None,
+        without_prior_after=without_prior_after,
     )
 
 

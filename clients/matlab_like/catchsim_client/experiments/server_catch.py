@@ -72,7 +72,7 @@ DEFAULT_TRIALS = 200
 DEFLECTED = 0.05
 """m: a floor event this far (horizontally) from the undisturbed flight at the same
 height means the ball hit the arm's links on the way."""
-METHODS = ("classical", "anticipation", "anticipation_fit", "oracle")
+METHODS = ("classical", "anticipation", "anticipation_fit", "fused", "oracle")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -116,11 +116,13 @@ def write_scene(out: Path, power: NoisePower = "variation") -> Path:
 
 def train_models(
     cfg: StudyConfig, cache: Path, dist: ThrowDistribution, ray: str | None = None
-) -> tuple[dict[str, NumpyFNN], dict[str, Any]]:
+) -> tuple[dict[str, NumpyFNN], dict[str, Any], Strategy]:
     """The two-network FNNs on the datasets' own velocities (``cfg.noise``) and on line-fit
-    velocities (cached; trained on the Ray cluster at ``ray`` if given), and errors. Under
+    velocities (cached; trained on the Ray cluster at ``ray`` if given), their errors, and
+    the fused method on the line-fit network (what the server's tracker measures). Under
     ``"sensor"`` noise the datasets' velocities are that line fit, so both are one network."""
     from catchsim_client.experiments.fit_velocity import with_fit_velocities
+    from catchsim_client.experiments.fused_method import fused_from
 
     s = cfg.seeds
     snr, rate, noise = cfg.train_snr_db, cfg.rate_hz, cfg.noise
@@ -130,19 +132,25 @@ def train_models(
         "anticipation": (cv, test),
         "anticipation_fit": tuple(map(with_fit_velocities, (cv, test))),
     }
-    models, errors = {}, {}
+    models, errors, trainings = {}, {}, {}
     for name, (train, held_out) in data.items():
         print(f"two-network FNN for {name} (cached under {cache})")
         t = cached_training(
             cache, train, held_out, "two", cfg.L, cfg.sweep(), cfg.train_workers, ray, cfg.selection
         )
-        models[name] = t.model
+        models[name], trainings[name] = t.model, t
         errors[name] = {"best_layout": t.best_layout, **t.test_errors}
-    return models, errors
+    fit, fit_cv = trainings["anticipation_fit"], data["anticipation_fit"][0]
+    # the server's tracker can drop phase-A frames: then the flight samples alone, from m
+    fused = fused_from(fit, fit_cv, dist, cfg, cache, without_prior_after=cfg.classical_m)
+    return models, errors, fused
 
 
-def strategies(cfg: StudyConfig, models: dict[str, NumpyFNN]) -> dict[str, Strategy]:
-    """The four methods, built once (they are stateless)."""
+def strategies(
+    cfg: StudyConfig, models: dict[str, NumpyFNN], fused: Strategy
+) -> dict[str, Strategy]:
+    """The five methods, built once (they are stateless); ``fused`` from
+    :func:`train_models`."""
     from catchsim_client.control.strategies import AnticipationStrategy
 
     base = standard_strategies(cfg, models["anticipation"])
@@ -151,6 +159,7 @@ def strategies(cfg: StudyConfig, models: dict[str, NumpyFNN]) -> dict[str, Strat
         "classical": base["classical"],
         "anticipation": base["anticipation"],
         "anticipation_fit": fit,
+        "fused": fused,
         "oracle": base["oracle"],
     }
 
@@ -174,7 +183,7 @@ def kinematic_success(
     fit_trials = [trials_from_dataset(with_fit_velocities(ds))[0] for ds in sets]
     out = {}
     for name, strategy in methods.items():
-        chosen = fit_trials if name == "anticipation_fit" else trials
+        chosen = fit_trials if name in ("anticipation_fit", "fused") else trials
         results = simulate(chosen, strategy, cfg, f"kinematic {name}")
         out[name] = [bool(r.success) for r in results]
     return out
@@ -321,8 +330,8 @@ def run(args: argparse.Namespace) -> int:
     dist = load_scene(scene).throws
     train_dist, source = throw_distribution()
     write_config(cfg, dist, str(scene), out)
-    models, errors = train_models(cfg, cache, train_dist, args.ray)
-    methods = strategies(cfg, models)
+    models, errors, fused = train_models(cfg, cache, train_dist, args.ray)
+    methods = strategies(cfg, models, fused)
     seeds = trial_seeds(cfg.seed, n)
 
     worker = ServerTrialWorker(methods, cfg.qdot_max, args.command)
