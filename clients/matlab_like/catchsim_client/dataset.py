@@ -34,7 +34,7 @@ import sys
 import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -286,6 +286,18 @@ def generate(
         record["power"] = power
     if velocity == "fit":
         record |= {"window": VELOCITY_WINDOW, "rest_samples": rest}
+    noise_model: dict[str, Any] = (
+        {"mode": "snr", "power": power}
+        if camera is None
+        else {
+            "mode": "depth",
+            "camera_position": camera.position,
+            "camera_target": camera.target,
+            "sigma0": camera.sigma0,
+            "k": camera.k,
+            "lateral_k": camera.lateral_k,
+        }
+    )
     phase_a, phase_a_truth, phase_a_t, flight, flight_v, flight_truth, flight_t = (
         [] for _ in range(7)
     )
@@ -295,34 +307,16 @@ def generate(
         throw = throw_from_seed(s, dist)
         rng = np.random.default_rng(np.random.SeedSequence((s, NOISE_STREAM)))
         snr = float(rng.uniform(low, high))
-        if camera is None:
-            samples = ideal_track(
-                throw,
-                rng,
-                rate_hz=rate_hz,
-                mode="snr",
-                snr_db=snr,
-                power=power,
-                velocity=velocity,
-                window=VELOCITY_WINDOW,
-                rest_samples=rest,
-            )
-        else:
-            snr = float("nan")
-            samples = ideal_track(
-                throw,
-                rng,
-                rate_hz=rate_hz,
-                mode="depth",
-                camera_position=camera.position,
-                camera_target=camera.target,
-                sigma0=camera.sigma0,
-                k=camera.k,
-                lateral_k=camera.lateral_k,
-                velocity=velocity,
-                window=VELOCITY_WINDOW,
-                rest_samples=rest,
-            )
+        samples = ideal_track(
+            throw,
+            rng,
+            rate_hz=rate_hz,
+            snr_db=snr,
+            velocity=velocity,
+            window=VELOCITY_WINDOW,
+            rest_samples=rest,
+            **noise_model,
+        )
         hand, ball = samples.hand_valid, samples.ball_valid
         phase_a.append(np.hstack([samples.hand[hand], samples.hand_velocity[hand]]))
         phase_a_truth.append(np.hstack([samples.ball_true[hand], samples.ball_velocity_true[hand]]))
@@ -332,7 +326,7 @@ def generate(
         flight_truth.append(samples.ball_true[ball])
         flight_t.append(samples.t[ball])
         throws.append(throw)
-        snrs.append(snr)
+        snrs.append(snr if camera is None else float("nan"))
         seeds.append(s)
     a_len = np.array([len(x) for x in phase_a_t], dtype=np.int64)
     f_len = np.array([len(x) for x in flight_t], dtype=np.int64)

@@ -33,6 +33,12 @@ ANY = "any"
 
 Match = dict[str, str]
 Pair = tuple[tuple[str, ...], Match, Match]
+CATCH6_PAIRS: tuple[Pair, ...] = (
+    (("perception",), {"method": "anticipation"}, {"method": "classical"}),
+    (("perception",), {"method": "fused"}, {"method": "anticipation"}),
+    (("perception",), {"method": "fused"}, {"method": "classical"}),
+)
+"""The 6-DOF study's comparisons, under either protocol."""
 PAIRS: dict[str, tuple[Pair, ...]] = {
     "anticipation": (
         (("qdot_max",), {"method": "anticipation"}, {"method": "classical"}),
@@ -110,16 +116,8 @@ PAIRS: dict[str, tuple[Pair, ...]] = {
         (("thrower",), {"method": "anticipation (static net)"}, {"method": "classical"}),
         (("thrower",), {"method": "anticipation (varied net)"}, {"method": "classical"}),
     ),
-    "catch6": (
-        (("perception",), {"method": "anticipation"}, {"method": "classical"}),
-        (("perception",), {"method": "fused"}, {"method": "anticipation"}),
-        (("perception",), {"method": "fused"}, {"method": "classical"}),
-    ),
-    "catch6_dissertation": (
-        (("perception",), {"method": "anticipation"}, {"method": "classical"}),
-        (("perception",), {"method": "fused"}, {"method": "anticipation"}),
-        (("perception",), {"method": "fused"}, {"method": "classical"}),
-    ),
+    "catch6": CATCH6_PAIRS,
+    "catch6_dissertation": CATCH6_PAIRS,
     "catch6_ceilings": (
         (("perception",), {"method": "oracle_from_L"}, {"method": "oracle_from_m"}),
     ),

@@ -27,7 +27,6 @@ Writes ``consistency.{csv,md}``, ``posterior_nees.{csv,md}``, ``catch_point_erro
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 from typing import Any
@@ -52,6 +51,7 @@ from catchsim_client.experiments.kinematic_trials import FNNRelease
 from catchsim_client.experiments.study import begin
 from catchsim_client.experiments.study_config import add_common_arguments
 from catchsim_client.experiments.tables import write_table
+from catchsim_client.experiments.trial_data import read_csv
 from catchsim_client.predictors.parabola import Parabola
 
 TIMES = np.round(np.arange(0.0, 0.301, 0.01), 3)
@@ -246,11 +246,6 @@ def at_rows(curves: dict[str, NDArray[np.float64]]) -> list[dict[str, Any]]:
     return rows
 
 
-def _read(path: Path) -> list[dict[str, str]]:
-    with path.open() as fh:
-        return list(csv.DictReader(fh))
-
-
 def _caught(log: list[dict[str, str]], key: str, value: str, method: str) -> list[bool]:
     return [r["caught"] == "1" for r in log if r[key] == value and r["method"] == method]
 
@@ -262,7 +257,7 @@ def comparison_rows(source: Path) -> list[dict[str, Any]]:
         path = source / study / "trials.csv"
         if not path.is_file():
             continue
-        log = _read(path)
+        log = read_csv(path)
         config = json.loads((source / study / "config.json").read_text())["config"]
         oracle_any = [r["caught"] == "1" for r in log if r["method"] == "oracle"]
         for value in dict.fromkeys(r[key] for r in log if r["method"] == "fused"):
